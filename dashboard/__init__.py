@@ -1,0 +1,1 @@
+"""The viser supervision dashboard (arrives with its own issue; nothing here yet)."""

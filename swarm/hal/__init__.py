@@ -1,0 +1,1 @@
+"""Hardware-abstraction layer: what a SCARAB robot offers its software."""

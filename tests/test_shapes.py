@@ -1,0 +1,81 @@
+"""Object geometry: D_min, D_max and the minimum enclosing circle are computed, not typed in."""
+
+import math
+
+import numpy as np
+import pytest
+
+from swarm.shapes import l_shape, polygon, torus
+
+
+def test_torus_is_the_inner_tube():
+    t = torus()
+    assert t.d_min == pytest.approx(0.60, abs=1e-9)
+    assert t.d_max == pytest.approx(0.60, abs=0.005)
+    assert np.allclose(t.centre, 0.0, atol=1e-9)
+    assert t.hole is not None and t.area > 0
+
+
+def test_l_shape_matches_the_paper():
+    s = l_shape()
+    assert s.d_min == pytest.approx(0.60, abs=1e-9)
+    assert s.d_max == pytest.approx(1.20, abs=0.001)
+    # The minimum enclosing circle of the L is the hypotenuse's midpoint.
+    assert np.allclose(s.centre, [0.52, 0.30], atol=1e-6)
+    assert s.enclosing_radius == pytest.approx(s.d_max / 2, abs=1e-6)
+
+
+def test_square():
+    s = polygon([[0, 0], [1, 0], [1, 1], [0, 1]], mass=1.0, friction=0.3)
+    assert s.d_min == pytest.approx(1.0)
+    assert s.d_max == pytest.approx(math.sqrt(2))
+    assert np.allclose(s.centre, [0.5, 0.5], atol=1e-6)
+    assert s.enclosing_radius == pytest.approx(math.sqrt(2) / 2, abs=1e-6)
+
+
+def test_triangle_enclosing_radius_exceeds_half_diameter():
+    h = math.sqrt(3) / 2
+    s = polygon([[0, 0], [1, 0], [0.5, h]], mass=1.0, friction=0.3)
+    assert s.d_min == pytest.approx(h)
+    assert s.d_max == pytest.approx(1.0)
+    assert s.enclosing_radius == pytest.approx(1 / math.sqrt(3), abs=1e-6)
+    assert s.enclosing_radius > s.d_max / 2
+
+
+def test_concave_polygon_uses_its_hull_for_the_gap():
+    # A U shape: the slot it passes through is its hull's width, not an arm's width.
+    u = polygon(
+        [[0, 0], [1, 0], [1, 1], [0.8, 1], [0.8, 0.2], [0.2, 0.2], [0.2, 1], [0, 1]],
+        mass=1.0,
+        friction=0.3,
+    )
+    assert u.d_min == pytest.approx(1.0)
+    assert u.d_max == pytest.approx(math.sqrt(2))
+
+
+def test_clockwise_input_is_reoriented():
+    s = polygon([[0, 0], [0, 1], [1, 1], [1, 0]], mass=1.0, friction=0.3)
+    x, y = s.outline.T
+    assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) > 0
+
+
+@pytest.mark.parametrize(
+    ("vertices", "match"),
+    [
+        ([[0, 0], [1, 1], [1, 0], [0, 1]], "simple polygon"),  # bow tie
+        ([[0, 0], [1, 0]], "outline"),
+        ([[0, 0], [1, 0], [float("nan"), 1]], "non-finite"),
+    ],
+)
+def test_bad_outlines_are_rejected(vertices, match):
+    with pytest.raises(ValueError, match=match):
+        polygon(vertices, mass=1.0, friction=0.3)
+
+
+def test_bad_mass_and_friction_are_rejected():
+    with pytest.raises(ValueError, match="mass"):
+        polygon([[0, 0], [1, 0], [0, 1]], mass=-1.0, friction=0.3)
+    with pytest.raises(ValueError, match="friction"):
+        polygon([[0, 0], [1, 0], [0, 1]], mass=1.0, friction=float("nan"))
+    with pytest.raises(ValueError, match="width"):
+        torus(width=0.5)
