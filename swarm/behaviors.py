@@ -442,7 +442,7 @@ def unicycle_command(
     scale = min(
         1.0, v_max / abs(v) if abs(v) > v_max else 1.0, w_max / abs(w) if abs(w) > w_max else 1.0
     )
-    return v * scale, w * scale
+    return float(v * scale), float(w * scale)
 
 
 def point_velocity(v: float, w: float, theta: float, offset: float) -> Array:

@@ -4,12 +4,53 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
+import math
 import sys
+import threading
+import uuid
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
-from swarm import __version__
+from swarm import __version__, bus
+from swarm.log import configure
 
 Handler = Callable[[argparse.Namespace], int]
+log = logging.getLogger("swarm.cli")
+
+
+def _scenario(args: argparse.Namespace):  # -> Scenario
+    from swarm.scenario import Scenario, load_scenario
+
+    overrides = {
+        "object": getattr(args, "object", None),
+        "robots": getattr(args, "robots", None),
+        "seed": getattr(args, "seed", None),
+        "clock": getattr(args, "clock", None),
+        "trajectory": getattr(args, "trajectory", None),
+        "goal": tuple(float(v) for v in args.goal.split(","))
+        if getattr(args, "goal", None)
+        else None,
+        "duration": getattr(args, "duration", None),
+    }
+    if getattr(args, "scenario", None):
+        return load_scenario(Path(args.scenario), **overrides)
+    return Scenario(**{k: v for k, v in overrides.items() if v is not None})
+
+
+def _common(p: argparse.ArgumentParser, scenario: bool = True) -> None:
+    p.add_argument("--connect", default=bus.DEFAULT_ENDPOINT, help="router endpoint")
+    p.add_argument("--run", default="demo", help="run id (namespace of every key)")
+    p.add_argument("--log-level", default="INFO")
+    if scenario:
+        p.add_argument("--scenario", help="TOML scenario file")
+        p.add_argument("--object", help="torus | L | PATH.toml")
+        p.add_argument("--robots", type=int)
+        p.add_argument("--seed", type=int)
+        p.add_argument("--clock", choices=["realtime", "lockstep"])
+        p.add_argument("--trajectory", choices=["waypoint", "linear", "sinusoidal", "polyline"])
+        p.add_argument("--goal", help="X,Y of the waypoint")
+        p.add_argument("--duration", type=float, help="simulated seconds before failure")
 
 
 def _params(args: argparse.Namespace) -> int:
@@ -19,12 +60,173 @@ def _params(args: argparse.Namespace) -> int:
     return 0
 
 
+def _router(args: argparse.Namespace) -> int:
+    configure("router", level=args.log_level)
+    return bus.run_router(args.listen, args.peer or None)
+
+
+def _world(args: argparse.Namespace) -> int:
+    from swarm.messages import Pose2D
+    from swarm.world import SensorSpec, World, WorldConfig
+    from swarm.world_server import WorldServer, initial_spawn
+
+    configure("world", level=args.log_level)
+    sc = _scenario(args)
+    shape = sc.shape()
+    params = sc.params()
+    cage = sc.cage()
+    config = WorldConfig(
+        dt=sc.dt,
+        seed=sc.seed,
+        arena=args.arena,
+        sensors=SensorSpec(
+            tracker_sigma_xy=sc.tracker_sigma_xy,
+            tracker_sigma_theta=math.radians(sc.tracker_sigma_theta_deg),
+            laser_beams=sc.laser_beams,
+        ),
+    )
+    world = World(config, shape, Pose2D(sc.object_x, sc.object_y, 0.0))
+    centre = (sc.object_x, sc.object_y)
+    spawn = initial_spawn(
+        sc.robots,
+        centre,
+        cage.radius,
+        sc.spawn_inner,
+        sc.spawn_outer,
+        sc.seed,
+        params.element_radius,
+    )
+    stop = threading.Event()
+    bus.install_stop_handlers(stop)
+    session = bus.open_client(args.connect, "world")
+    try:
+        server = WorldServer(
+            session,
+            bus.Keys(args.run),
+            world,
+            clock=sc.clock,
+            spawn=spawn,
+            expected_robots=sc.robots if sc.clock == "lockstep" else 0,
+            lockstep_timeout=args.lockstep_timeout,
+            spawn_region=(*centre, cage.radius + sc.spawn_inner, cage.radius + sc.spawn_outer),
+        )
+        log.info(
+            "world up: %s, %d robots expected, clock %s, seed %d",
+            shape.name,
+            sc.robots,
+            sc.clock,
+            sc.seed,
+        )
+        server.run(stop)
+    finally:
+        bus.close_quietly(session)
+    return 0
+
+
+def _agent(args: argparse.Namespace) -> int:
+    from swarm.agent import Agent
+    from swarm.scenario import Scenario
+
+    key = args.key or uuid.uuid4().hex[:10]
+    configure("agent", key, args.log_level)
+    params = (Scenario(**{}) if not args.scenario else _scenario(args)).params()
+    stop = threading.Event()
+    bus.install_stop_handlers(stop)
+    session = bus.open_client(args.connect, f"agent {key}")
+    try:
+        if args.hal == "simulated":
+            from swarm.hal.simulated import SimulatedHAL
+
+            hal = SimulatedHAL(session, bus.Keys(args.run), key)
+        else:
+            log.error("the scarab HAL is not implemented yet (issue: real robots)")
+            return 2
+        agent = Agent(session, bus.Keys(args.run), hal, params)
+        try:
+            agent.run(stop)
+        finally:
+            agent.close()
+    finally:
+        bus.close_quietly(session)
+    return 0
+
+
+def _supervisor(args: argparse.Namespace) -> int:
+    from swarm.supervisor import Supervisor, build_task_parts, write_report
+
+    configure("supervisor", level=args.log_level)
+    sc = _scenario(args)
+    obj, traj, cage = build_task_parts(sc)
+    stop = threading.Event()
+    bus.install_stop_handlers(stop)
+    session = bus.open_client(args.connect, "supervisor")
+    try:
+        sup = Supervisor(
+            session,
+            bus.Keys(args.run),
+            obj,
+            traj,
+            cage,
+            offset=sc.params().offset,
+            duration=sc.duration,
+            global_closure=sc.global_closure,
+            autostart=not args.wait_start,
+        )
+        sup.run(stop, linger=1.0 if args.exit_when_done else float("inf"))
+        if args.report:
+            write_report(Path(args.report), sc, sup.results())
+    finally:
+        bus.close_quietly(session)
+    return 0
+
+
+def _up(args: argparse.Namespace) -> int:
+    from swarm.launcher import launch
+
+    configure("up", level=args.log_level)
+    return launch(args, _scenario(args))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="swarm", description=__doc__)
     parser.add_argument("--version", action="version", version=f"swarm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+
     p = sub.add_parser("params", help="print the controller's default parameters as JSON")
     p.set_defaults(handler=_params)
+
+    p = sub.add_parser("router", help="run a Zenoh router")
+    p.add_argument("--listen", default=bus.DEFAULT_ENDPOINT)
+    p.add_argument("--peer", action="append", help="another host's router to connect to")
+    p.add_argument("--log-level", default="INFO")
+    p.set_defaults(handler=_router)
+
+    p = sub.add_parser("world", help="run the physics world server")
+    _common(p)
+    p.add_argument("--arena", type=float, help="side of a walled square arena (m)")
+    p.add_argument("--lockstep-timeout", type=float, default=5.0)
+    p.set_defaults(handler=_world)
+
+    p = sub.add_parser("agent", help="run one robot's agent")
+    _common(p)
+    p.add_argument("--hal", choices=["simulated", "scarab"], default="simulated")
+    p.add_argument("--key", help="bus key (default: random)")
+    p.set_defaults(handler=_agent)
+
+    p = sub.add_parser("supervisor", help="run the supervisor")
+    _common(p)
+    p.add_argument("--report", help="write the run report (JSON) here at the end")
+    p.add_argument("--wait-start", action="store_true", help="start idle; wait for a start flag")
+    p.add_argument("--exit-when-done", action="store_true")
+    p.set_defaults(handler=_supervisor)
+
+    p = sub.add_parser("up", help="launch router, world, supervisor and N agents")
+    _common(p)
+    p.add_argument("--report", help="write the run report (JSON) here")
+    p.add_argument("--runs-dir", default="runs")
+    p.add_argument("--port", type=int, help="router port (default: a free one)")
+    p.add_argument("--no-dashboard", action="store_true")
+    p.set_defaults(handler=_up)
     return parser
 
 
@@ -32,7 +234,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Handler = args.handler
-    return handler(args)
+    try:
+        return handler(args)
+    except ValueError as exc:
+        print(f"swarm {args.command}: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -1,0 +1,228 @@
+"""The Zenoh bus: session configuration, the key-expression layout, and validated receiving.
+
+Topology (STACK.md): one router per host, every other process a client of it; multicast scouting
+off everywhere; loopback by default; a 1.5 s lease so a hung process's liveliness token goes
+within the swarm's tolerance. Every key lives under `swarm/<run>/`, so concurrent runs never cross.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+
+import msgspec
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+LEASE_MS = 1500
+
+T = TypeVar("T")
+log = logging.getLogger("swarm.bus")
+
+
+def _base_config(mode: str) -> dict[str, Any]:
+    return {
+        "mode": mode,
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": mode == "router"}},
+        "transport": {"link": {"tx": {"lease": LEASE_MS, "keep_alive": 4}}},
+    }
+
+
+def router_config(listen: str = DEFAULT_ENDPOINT, connect: list[str] | None = None) -> zenoh.Config:
+    """A router listening on `listen`; `connect` names routers on other hosts."""
+    cfg = _base_config("router")
+    cfg["listen"] = {"endpoints": [listen]}
+    if connect:
+        cfg["connect"] = {"endpoints": connect}
+    return zenoh.Config.from_json5(json.dumps(cfg))
+
+
+def client_config(connect: str = DEFAULT_ENDPOINT, wait_for_router: bool = True) -> zenoh.Config:
+    """A client of the router at `connect`. With `wait_for_router` it retries forever instead of
+    failing when no router is there yet."""
+    cfg = _base_config("client")
+    cfg["connect"] = {"endpoints": [connect]}
+    if wait_for_router:
+        cfg["connect"]["timeout_ms"] = -1
+        cfg["connect"]["exit_on_failure"] = False
+    return zenoh.Config.from_json5(json.dumps(cfg))
+
+
+def open_client(connect: str, role: str, wait_for_router: bool = True) -> zenoh.Session:
+    """Open a client session, logging (once) while it waits for the router."""
+    log.info("%s: connecting to router %s", role, connect)
+    done = threading.Event()
+
+    def warn() -> None:
+        if not done.wait(2.0):
+            log.warning("%s: no router reachable at %s yet; waiting for one", role, connect)
+
+    threading.Thread(target=warn, daemon=True).start()
+    try:
+        return zenoh.open(client_config(connect, wait_for_router))
+    finally:
+        done.set()
+
+
+def run_router(listen: str, connect: list[str] | None = None) -> int:
+    """Run a Zenoh router in this process until SIGINT/SIGTERM."""
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    with zenoh.open(router_config(listen, connect)) as session:
+        log.info("router %s listening on %s", session.zid(), listen)
+        print(f"router listening on {listen}", flush=True)
+        stop.wait()
+    return 0
+
+
+def install_stop_handlers(stop: threading.Event) -> None:
+    """Turn SIGINT and SIGTERM into `stop.set()`, so sessions close cleanly (the exit-hang trap)."""
+
+    def handler(signum: int, frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+
+
+def close_quietly(session: zenoh.Session, *entities: Any) -> None:
+    """Undeclare entities, then close the session; a close that times out under load is logged."""
+    for entity in entities:
+        try:
+            entity.undeclare()
+        except Exception as exc:  # already gone with its session, or the router vanished
+            log.debug("undeclare failed: %s", exc)
+    try:
+        session.close()
+    except Exception as exc:
+        log.warning("session close failed: %s", exc)
+
+
+@dataclass(frozen=True)
+class Keys:
+    """The key-expression layout of one run, all under `swarm/<run>/`."""
+
+    run: str
+
+    def __post_init__(self) -> None:
+        if not self.run or any(ch in self.run for ch in "/*$?#@ "):
+            raise ValueError(f"run id must be one non-empty key chunk, got {self.run!r}")
+
+    @property
+    def root(self) -> str:
+        return f"swarm/{self.run}"
+
+    # Robot-scoped keys; `key` is the robot's bus address, never used by the algorithm.
+    def cmd(self, key: str) -> str:
+        return f"{self.root}/robot/{key}/cmd"
+
+    def sensors(self, key: str) -> str:
+        return f"{self.root}/robot/{key}/sensors"
+
+    def state(self, key: str) -> str:
+        return f"{self.root}/robot/{key}/state"
+
+    def alive(self, key: str) -> str:
+        return f"{self.root}/robot/{key}/alive"
+
+    # Wildcards.
+    @property
+    def all_cmds(self) -> str:
+        return self.cmd("*")
+
+    @property
+    def all_states(self) -> str:
+        return self.state("*")
+
+    @property
+    def all_alive(self) -> str:
+        return self.alive("*")
+
+    # Run-wide keys.
+    @property
+    def task(self) -> str:
+        return f"{self.root}/task"
+
+    @property
+    def status(self) -> str:
+        return f"{self.root}/status"
+
+    @property
+    def truth(self) -> str:
+        return f"{self.root}/world/truth"
+
+    @property
+    def world_admin(self) -> str:
+        return f"{self.root}/world/admin"
+
+    @property
+    def world_alive(self) -> str:
+        return f"{self.root}/world/alive"
+
+    @staticmethod
+    def robot_of(key_expr: str) -> str:
+        """The robot chunk of a robot-scoped key: swarm/<run>/robot/<key>/..."""
+        parts = str(key_expr).split("/")
+        return parts[3] if len(parts) > 4 and parts[2] == "robot" else ""
+
+
+@dataclass
+class Inbox(Generic[T]):
+    """Decode and validate incoming payloads of one type; count and log (rate-limited) rejects.
+
+    A rejected message is never applied: `decode` returns None and the reason is counted under
+    "<what>: <reason>", and logged at most once per `interval` seconds per key expression.
+    """
+
+    kind: type[T]
+    role: str
+    interval: float = 5.0
+    rejected: Counter[str] = field(default_factory=Counter)
+    _decoder: Any = None
+    _last_log: dict[str, float] = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def __post_init__(self) -> None:
+        self._decoder = msgspec.msgpack.Decoder(self.kind)
+
+    def decode(self, key_expr: str, payload: bytes) -> T | None:
+        if len(payload) > 1_000_000:
+            self.reject(key_expr, "payload too large", f"{len(payload)} bytes")
+            return None
+        try:
+            return self._decoder.decode(payload)
+        except msgspec.ValidationError as exc:
+            self.reject(key_expr, "invalid", str(exc))
+        except msgspec.DecodeError as exc:
+            self.reject(key_expr, "malformed", str(exc))
+        return None
+
+    def reject(self, key_expr: str, reason: str, detail: str = "") -> None:
+        name = self.kind.__name__
+        with self._lock:
+            self.rejected[f"{name} {reason}"] += 1
+            now = time.monotonic()
+            last = self._last_log.get(key_expr, -1e9)
+            if now - last < self.interval:
+                return
+            self._last_log[key_expr] = now
+            total = sum(self.rejected.values())
+        log.warning(
+            "%s: dropped %s on %s (%s%s); %d rejected so far",
+            self.role,
+            name,
+            key_expr,
+            reason,
+            f": {detail}" if detail else "",
+            total,
+        )
+
+
+def payload_of(sample: zenoh.Sample) -> bytes:
+    return sample.payload.to_bytes()

@@ -1,0 +1,163 @@
+"""`swarm up`: start router, world, supervisor and N agent processes; watch; stop them all by PID.
+
+Each process logs to its own file in the run folder. The launcher subscribes to the supervisor's
+status for its live table, and ends when the task ends (or on Ctrl-C), leaving nothing running.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+
+from swarm import bus
+from swarm.messages import TaskStatus
+from swarm.scenario import Scenario
+
+log = logging.getLogger("swarm.launcher")
+
+
+def free_port() -> int:
+    """A free TCP port below the ephemeral range (STACK.md)."""
+    for port in range(17000 + os.getpid() % 5000, 32000):
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no free port")
+
+
+class ProcessGroup:
+    """Processes started here, stopped here: SIGTERM, then SIGKILL after a grace period."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
+        out = open(self.folder / f"{name}.log", "wb")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "swarm", *argv],
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+        out.close()
+        self.procs[name] = proc
+        return proc
+
+    def stop(self, names: list[str] | None = None, grace: float = 5.0) -> None:
+        targets = [(n, p) for n, p in self.procs.items() if names is None or n in names]
+        for _, p in targets:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + grace
+        for name, p in targets:
+            try:
+                p.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning("%s (pid %d) ignored SIGTERM; killing", name, p.pid)
+                p.kill()
+                p.wait()
+
+
+def role_args(run: str, endpoint: str, sc_path: Path) -> list[str]:
+    return ["--connect", endpoint, "--run", run, "--scenario", str(sc_path)]
+
+
+def launch(args: argparse.Namespace, sc: Scenario) -> int:
+    run = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+    folder = Path(args.runs_dir) / run
+    folder.mkdir(parents=True, exist_ok=True)
+    sc_path = folder / "scenario.json"
+    sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
+    port = args.port or free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    report = Path(args.report) if args.report else folder / "report.json"
+    group = ProcessGroup(folder)
+    stop = threading.Event()
+    bus.install_stop_handlers(stop)
+    common = role_args(run, endpoint, sc_path)
+    print(
+        f"run {run}: {sc.robots} robots, object {sc.object}, clock {sc.clock}, seed {sc.seed}; "
+        f"logs in {folder}",
+        flush=True,
+    )
+    status: list[TaskStatus] = []
+    decoder = msgspec.msgpack.Decoder(TaskStatus)
+    session = None
+    try:
+        group.start("router", ["router", "--listen", endpoint])
+        group.start("world", ["world", *common])
+        group.start(
+            "supervisor", ["supervisor", *common, "--report", str(report), "--exit-when-done"]
+        )
+        for i in range(sc.robots):
+            group.start(f"agent-{i:03d}", ["agent", *common, "--key", f"r{i:03d}"])
+        session = bus.open_client(endpoint, "up")
+        sub = session.declare_subscriber(
+            bus.Keys(run).status, lambda s: status.append(decoder.decode(s.payload.to_bytes()))
+        )
+        t0 = time.monotonic()
+        last_print = 0.0
+        while not stop.is_set():
+            if group.procs["supervisor"].poll() is not None:
+                break
+            dead = [n for n in ("router", "world") if group.procs[n].poll() is not None]
+            if dead:
+                log.error("%s exited (see its log in %s); stopping the run", dead, folder)
+                break
+            if time.monotonic() - last_print >= 1.0 and status:
+                s = status[-1]
+                modes = " ".join(f"{k}={v}" for k, v in sorted(s.modes.items()))
+                err = f"{s.tracking_error:.3f}" if s.tracking_error is not None else "-"
+                print(
+                    f"t={s.stamp:7.1f}s  phase={s.phase:<9} alive={s.robots_alive:<3} "
+                    f"{modes:<40} err={err}",
+                    flush=True,
+                )
+                last_print = time.monotonic()
+            if time.monotonic() - t0 > sc.duration * 3 + 120:
+                log.error("wall-clock limit reached; stopping")
+                break
+            stop.wait(0.1)
+        sub.undeclare()
+    finally:
+        group.stop(["supervisor"], grace=10.0)
+        group.stop([n for n in group.procs if n.startswith("agent")])
+        group.stop(["world"])
+        if session is not None:
+            bus.close_quietly(session)
+        group.stop(["router"])
+    if report.exists():
+        data = json.loads(report.read_text())
+        keys = (
+            "success",
+            "phase",
+            "t_first_closure",
+            "t_all_transport",
+            "t_success",
+            "rmse",
+            "overlaps",
+            "min_robot_gap",
+            "mode_regressions",
+            "sim_time",
+            "wall_time",
+        )
+        print(json.dumps({k: data.get(k) for k in keys}, indent=2))
+        print(f"report: {report}")
+        return 0 if data.get("success") else 1
+    print("no report was written (interrupted?)")
+    return 1

@@ -1,0 +1,229 @@
+"""Every message on the bus, as msgspec Structs (msgpack on the wire), in one place.
+
+Constraints are enforced on decode: a NaN, an infinity, an out-of-range value or a missing field is
+a `msgspec.ValidationError` that names the field. Messages carry a sequence number or tick and a
+time stamp so stale and reordered ones can be ignored.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import msgspec
+import numpy as np
+from msgspec import Meta, Struct
+
+# Bounded floats: the bounds also reject NaN and ±inf (every comparison with NaN fails).
+Finite = Annotated[float, Meta(ge=-1e6, le=1e6)]
+Coordinate = Annotated[float, Meta(ge=-1e4, le=1e4)]  # metres
+Angle = Annotated[float, Meta(ge=-1e3, le=1e3)]  # radians, not necessarily wrapped
+Speed = Annotated[float, Meta(ge=-100.0, le=100.0)]
+Time = Annotated[float, Meta(ge=0.0, le=1e12)]
+Unit = Annotated[float, Meta(ge=0.0, le=1.0)]
+Count = Annotated[int, Meta(ge=0, le=2**62)]
+RobotKey = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_\-]{1,64}$")]
+
+
+class Pose2D(Struct, frozen=True):
+    x: Coordinate
+    y: Coordinate
+    theta: Angle
+
+
+# --- HAL: robot <-> world ----------------------------------------------------------------------
+
+
+class MotorCommand(Struct, frozen=True):
+    """Differential-drive command (v, ω) for the tick it answers."""
+
+    seq: Count
+    tick: Count
+    v: Speed
+    w: Speed
+
+
+class Odometry(Struct, frozen=True):
+    """Stepper odometry: the pose integrated from commanded wheel steps, and its rates."""
+
+    x: Coordinate
+    y: Coordinate
+    theta: Angle
+    v: Speed
+    w: Speed
+
+
+class LaserScan(Struct, frozen=True):
+    """A Hokuyo URG-04LX-shaped scan (angles counter-clockwise seen from above, 0 = ahead)."""
+
+    stamp: Time
+    angle_min: Angle
+    angle_max: Angle
+    angle_increment: Angle
+    range_min: Finite
+    range_max: Finite
+    ranges: list[Finite]
+
+
+class Power(Struct, frozen=True):
+    voltage: Annotated[float, Meta(ge=0.0, le=100.0)]
+    charge: Unit  # state of charge, 0..1
+
+
+class SensorFrame(Struct, frozen=True):
+    """What one robot's HAL receives each control period: only its own sensor data.
+
+    `pose` is the overhead tracker's (noisy) pose of the robot's axle centre, `object` the
+    tracker's view of the object's reference point. `expect` (lockstep only) lists the robots near
+    this one that answered the previous tick: the agent waits for their states before acting, so
+    a lockstep run is deterministic. It is a barrier for the simulator, not input to the algorithm.
+    """
+
+    tick: Count
+    stamp: Time
+    dt: Annotated[float, Meta(gt=0.0, le=10.0)]
+    pose: Pose2D
+    odom: Odometry
+    power: Power
+    object: Pose2D | None = None
+    scan: LaserScan | None = None
+    lockstep: bool = False
+    expect: list[RobotKey] = []
+
+
+# --- Agents ------------------------------------------------------------------------------------
+
+
+class RobotState(Struct, frozen=True):
+    """What an agent publishes about itself every period (its neighbours' only source)."""
+
+    seq: Count
+    tick: Count
+    stamp: Time
+    x: Coordinate  # the regulated point P
+    y: Coordinate
+    theta: Angle
+    vx: Speed
+    vy: Speed
+    mode: Annotated[int, Meta(ge=0, le=2)]
+    quorum: Annotated[int, Meta(ge=0, le=10_000)]
+    closure: bool
+    battery: Unit = 1.0
+    i_plus: RobotKey | None = None
+    i_minus: RobotKey | None = None
+
+
+# --- Supervisor --------------------------------------------------------------------------------
+
+TrajectoryKind = Literal["waypoint", "linear", "sinusoidal", "polyline"]
+Flag = Literal["idle", "start", "hold", "resume", "abort"]
+
+
+class ObjectSpec(Struct, frozen=True):
+    """The task's three object parameters of §II-C (plus the enclosing radius, see eq 3)."""
+
+    d_min: Annotated[float, Meta(gt=0.0, le=100.0)]
+    d_max: Annotated[float, Meta(gt=0.0, le=100.0)]
+    eps: Annotated[float, Meta(ge=0.0, le=10.0)]
+    enclosing_radius: Annotated[float, Meta(gt=0.0, le=100.0)] | None = None
+
+
+class Trajectory(Struct, frozen=True):
+    """The object's reference trajectory c(t), anchored at `origin` at world time `t0`.
+
+    Until anchored (origin/t0 None) the cage stays on the object. waypoint: straight to `goal`
+    then hold; linear: `length` along `heading`; sinusoidal: x = v t along `heading`,
+    y = amplitude sin(2π x / wavelength), for `length`; polyline: through `points` (relative to
+    origin) at `speed`, then hold.
+    """
+
+    kind: TrajectoryKind = "waypoint"
+    speed: Annotated[float, Meta(gt=0.0, le=5.0)] = 0.05
+    goal: tuple[Coordinate, Coordinate] | None = None
+    heading: Angle = 0.0
+    length: Annotated[float, Meta(ge=0.0, le=1e4)] = 3.0
+    amplitude: Annotated[float, Meta(ge=0.0, le=1e3)] = 0.5
+    wavelength: Annotated[float, Meta(gt=0.0, le=1e4)] = 3.0
+    points: list[tuple[Coordinate, Coordinate]] = []
+    origin: tuple[Coordinate, Coordinate] | None = None
+    t0: Time | None = None
+    paused: Annotated[float, Meta(ge=0.0, le=1e12)] = 0.0  # reference time spent on hold
+    held_since: Time | None = None  # world time the current hold began, if holding
+
+
+class Task(Struct, frozen=True):
+    """The supervisor's broadcast: object parameters, trajectory and flag. No robot is named."""
+
+    seq: Count
+    stamp: Time
+    object: ObjectSpec
+    trajectory: Trajectory
+    flag: Flag = "idle"
+    global_closure: bool | None = None  # the paper's hardware runs: closure decided globally
+
+
+class TaskStatus(Struct, frozen=True):
+    seq: Count
+    stamp: Time
+    phase: Literal[
+        "idle", "approach", "surround", "transport", "holding", "success", "failure", "aborted"
+    ]
+    robots_alive: Count
+    modes: dict[str, Count]  # robots per mode name
+    t_first_closure: Time | None = None
+    t_all_transport: Time | None = None
+    t_success: Time | None = None
+    tracking_error: Finite | None = None
+    rmse: Finite | None = None
+    reason: str = ""
+
+
+# --- World ground truth (never read by agents) -------------------------------------------------
+
+
+class RobotTruth(Struct, frozen=True):
+    key: RobotKey
+    x: Coordinate  # axle centre
+    y: Coordinate
+    theta: Angle
+    v: Speed
+    w: Speed
+
+
+class WorldTruth(Struct, frozen=True):
+    tick: Count
+    stamp: Time
+    clock: Literal["realtime", "lockstep"]
+    robots: list[RobotTruth]
+    object: Pose2D  # the object's reference point (its enclosing-circle centre) and heading
+    object_contacts: Count
+    overlaps: Count  # robot pairs interpenetrating by more than 1 mm, now
+    min_robot_gap: Finite  # smallest fender-to-fender distance, now (inf → 1e6 with < 2 robots)
+    rejected: dict[str, Count] = {}  # malformed messages dropped, per reason
+    dropped_robots: list[RobotKey] = []  # lockstep robots dropped for not answering
+
+
+class WorldCommand(Struct, frozen=True):
+    """Admin requests to the world: add or remove a robot body."""
+
+    seq: Count
+    action: Literal["add", "remove"]
+    key: RobotKey
+    pose: Pose2D | None = None
+
+
+def _enc_hook(obj: object) -> object:
+    if isinstance(obj, np.generic):
+        return obj.item()  # numpy scalars
+    raise NotImplementedError(f"cannot encode {type(obj).__name__}")
+
+
+_encoder = msgspec.msgpack.Encoder(enc_hook=_enc_hook)
+
+
+def encode(message: Struct) -> bytes:
+    return _encoder.encode(message)
+
+
+def decoder(kind: type) -> msgspec.msgpack.Decoder:
+    """A reusable validating decoder for one message type."""
+    return msgspec.msgpack.Decoder(kind)

@@ -1,0 +1,432 @@
+"""The supervisory agent (§II-D): broadcasts the task, never enumerating or addressing robots, and
+judges completion from the overhead view.
+
+It serves the current task to late joiners (a queryable) and re-broadcasts it on every change.
+It anchors the trajectory at the object's position when it first sees a robot in TRANSPORT (so
+c(t) does not jump), and reports status and, at the end, the run report.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+import numpy as np
+import zenoh
+
+from swarm import bus
+from swarm.behaviors import Cage, Mode
+from swarm.messages import (
+    ObjectSpec,
+    RobotState,
+    Task,
+    TaskStatus,
+    Trajectory,
+    WorldTruth,
+    encode,
+)
+from swarm.trajectory import crosstrack_distance, final_point, reference
+
+log = logging.getLogger("swarm.supervisor")
+
+SUCCESS_HOLD_S = 2.0
+
+
+class SupervisorControl(msgspec.Struct, frozen=True):
+    """Operator requests (dashboard, scripts): a flag and/or a new trajectory."""
+
+    seq: int
+    flag: str | None = None
+    trajectory: Trajectory | None = None
+
+
+@dataclass
+class Metrics:
+    """What the run report collects over a run."""
+
+    errors: list[float] = field(default_factory=list)
+    crosstrack: list[float] = field(default_factory=list)
+    overlap_ticks: int = 0
+    max_overlaps: int = 0
+    min_robot_gap: float = math.inf
+    mode_regressions: int = 0
+    t_first_closure: float | None = None
+    t_all_transport: float | None = None
+    t_success: float | None = None
+    escaped: bool = False
+
+    def summary(self) -> dict[str, Any]:
+        e = np.asarray(self.errors)
+        ct = np.asarray(self.crosstrack)
+        return {
+            "t_first_closure": self.t_first_closure,
+            "t_all_transport": self.t_all_transport,
+            "t_success": self.t_success,
+            "escaped": self.escaped,
+            "mse": float(np.mean(e**2)) if len(e) else None,
+            "rmse": float(np.sqrt(np.mean(e**2))) if len(e) else None,
+            "mean_error": float(np.mean(e)) if len(e) else None,
+            "crosstrack_rms": float(np.sqrt(np.mean(ct**2))) if len(ct) else None,
+            "overlaps": self.overlap_ticks,
+            "max_simultaneous_overlaps": self.max_overlaps,
+            "min_robot_gap": None if math.isinf(self.min_robot_gap) else self.min_robot_gap,
+            "mode_regressions": self.mode_regressions,
+        }
+
+
+class Supervisor:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: bus.Keys,
+        obj: ObjectSpec,
+        trajectory: Trajectory,
+        cage: Cage,
+        offset: float = 0.05,
+        duration: float = 600.0,
+        global_closure: bool = False,
+        autostart: bool = True,
+    ) -> None:
+        self.session, self.keys = session, keys
+        self.cage, self.offset, self.duration = cage, offset, duration
+        self.global_closure_mode = global_closure
+        self.task = Task(
+            seq=1,
+            stamp=0.0,
+            object=obj,
+            trajectory=trajectory,
+            flag="start" if autostart else "idle",
+            global_closure=False if global_closure else None,
+        )
+        self.truth_inbox = bus.Inbox(WorldTruth, "supervisor")
+        self.state_inbox = bus.Inbox(RobotState, "supervisor")
+        self.control_inbox = bus.Inbox(SupervisorControl, "supervisor")
+        self.metrics = Metrics()
+        self.states: dict[str, RobotState] = {}
+        self.alive: set[str] = set()
+        self.phase = "idle" if not autostart else "approach"
+        self.t_start: float | None = None
+        self.now = 0.0
+        self._near_goal_since: float | None = None
+        self._lock = threading.Lock()
+        self._truths: list[WorldTruth] = []
+        self._controls: list[SupervisorControl] = []
+        self._status_seq = 0
+        self._wall_start = time.monotonic()
+        self.done = threading.Event()
+        self.last_truth: WorldTruth | None = None
+
+    # --- bus ---------------------------------------------------------------------------------
+
+    def _on_truth(self, sample: zenoh.Sample) -> None:
+        truth = self.truth_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+        if truth is not None:
+            with self._lock:
+                self._truths.append(truth)
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        key_expr = str(sample.key_expr)
+        state = self.state_inbox.decode(key_expr, bus.payload_of(sample))
+        if state is None:
+            return
+        robot = bus.Keys.robot_of(key_expr)
+        with self._lock:
+            prev = self.states.get(robot)
+            if prev is not None and state.seq <= prev.seq:
+                return
+            if prev is not None and prev.mode == Mode.TRANSPORT and state.mode == Mode.SURROUND:
+                self.metrics.mode_regressions += 1
+            self.states[robot] = state
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        robot = bus.Keys.robot_of(str(sample.key_expr))
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(robot)
+            else:
+                self.alive.discard(robot)
+                self.states.pop(robot, None)
+
+    def _on_control(self, sample: zenoh.Sample) -> None:
+        msg = self.control_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+        if msg is None:
+            return
+        if msg.flag not in (None, "start", "hold", "resume", "abort"):
+            self.control_inbox.reject(str(sample.key_expr), "invalid", f"flag {msg.flag!r}")
+            return
+        with self._lock:
+            self._controls.append(msg)
+
+    def _on_task_query(self, query: zenoh.Query) -> None:
+        query.reply(self.keys.task, encode(self.task))
+
+    # --- task changes ------------------------------------------------------------------------
+
+    def _broadcast(self, **changes: Any) -> None:
+        self.task = msgspec.structs.replace(
+            self.task, seq=self.task.seq + 1, stamp=self.now, **changes
+        )
+        self.session.put(
+            self.keys.task,
+            encode(self.task),
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+        log.info(
+            "task %d: flag=%s trajectory=%s anchored=%s",
+            self.task.seq,
+            self.task.flag,
+            self.task.trajectory.kind,
+            self.task.trajectory.origin is not None,
+        )
+
+    def _apply_control(self, msg: SupervisorControl) -> None:
+        traj = self.task.trajectory
+        changes: dict[str, Any] = {}
+        if msg.trajectory is not None:
+            # Keep the anchor of a running trajectory: the new path starts where c(t) is now.
+            new = msg.trajectory
+            if traj.origin is not None:
+                c, _ = reference(traj, self.now)
+                assert c is not None
+                new = msgspec.structs.replace(
+                    new, origin=(float(c[0]), float(c[1])), t0=self.now, paused=0.0, held_since=None
+                )
+            changes["trajectory"] = traj = new
+            self._near_goal_since = None
+        if msg.flag == "hold" and traj.held_since is None:
+            changes["trajectory"] = msgspec.structs.replace(traj, held_since=self.now)
+            changes["flag"] = "hold"
+        elif msg.flag == "resume" and traj.held_since is not None:
+            changes["trajectory"] = msgspec.structs.replace(
+                traj, paused=traj.paused + self.now - traj.held_since, held_since=None
+            )
+            changes["flag"] = "start"
+        elif msg.flag == "abort":
+            changes["flag"] = "abort"
+            self._finish("aborted", "abort requested")
+        elif msg.flag == "start" and self.task.flag in ("idle",):
+            changes["flag"] = "start"
+            self.phase = "approach"
+        if changes:
+            self._broadcast(**changes)
+
+    # --- judging -----------------------------------------------------------------------------
+
+    def _judge(self, truth: WorldTruth) -> None:
+        self.now = truth.stamp
+        self.last_truth = truth
+        m = self.metrics
+        if truth.overlaps:
+            m.overlap_ticks += 1
+            m.max_overlaps = max(m.max_overlaps, truth.overlaps)
+        if len(truth.robots) >= 2:
+            m.min_robot_gap = min(m.min_robot_gap, truth.min_robot_gap)
+        if self.phase in ("idle", "success", "failure", "aborted"):
+            return
+        if self.t_start is None:
+            self.t_start = truth.stamp
+        elapsed = truth.stamp - self.t_start
+        with self._lock:
+            modes = [s.mode for k, s in self.states.items() if k in self.alive or not self.alive]
+            closures = [s.closure for s in self.states.values()]
+        obj = np.array([truth.object.x, truth.object.y])
+        if m.t_first_closure is None and any(closures):
+            m.t_first_closure = elapsed
+        if modes and all(mo == Mode.TRANSPORT for mo in modes) and m.t_all_transport is None:
+            m.t_all_transport = elapsed
+        if self.global_closure_mode:
+            closed = self._global_closure(truth)
+            if closed != self.task.global_closure:
+                self._broadcast(global_closure=closed)
+        traj = self.task.trajectory
+        if traj.origin is None and any(mo == Mode.TRANSPORT for mo in modes):
+            self._broadcast(
+                trajectory=msgspec.structs.replace(
+                    traj, origin=(float(obj[0]), float(obj[1])), t0=truth.stamp, goal=traj.goal
+                )
+            )
+            traj = self.task.trajectory
+        self.phase = (
+            "holding"
+            if traj.held_since is not None
+            else "transport"
+            if any(mo == Mode.TRANSPORT for mo in modes)
+            else "surround"
+            if any(mo == Mode.SURROUND for mo in modes)
+            else "approach"
+        )
+        if traj.origin is not None:
+            c, _ = reference(traj, truth.stamp)
+            assert c is not None
+            err = float(np.hypot(*(obj - c)))
+            m.errors.append(err)
+            m.crosstrack.append(crosstrack_distance(traj, obj))
+            if err > 2 * self.cage.radius + 0.5:
+                m.escaped = True
+                self._finish("failure", f"object escaped the cage (error {err:.2f} m)")
+                return
+            goal = final_point(traj)
+            assert goal is not None
+            at_goal = float(np.hypot(*(obj - goal))) <= self.cage.eps + self.offset
+            if at_goal:
+                self._near_goal_since = self._near_goal_since or truth.stamp
+                if truth.stamp - self._near_goal_since >= SUCCESS_HOLD_S:
+                    m.t_success = elapsed
+                    self._finish("success", "object held at the goal")
+                    return
+            else:
+                self._near_goal_since = None
+        if elapsed > self.duration:
+            self._finish("failure", f"timeout after {self.duration:.0f} s")
+
+    def _global_closure(self, truth: WorldTruth) -> bool:
+        """The paper's hardware runs: closure from the overhead view — no gap on the ring the
+        object passes through, every robot near the cage."""
+        obj = np.array([truth.object.x, truth.object.y])
+        pos = np.array([[r.x, r.y] for r in truth.robots]) if truth.robots else np.zeros((0, 2))
+        if len(pos) < 3:
+            return False
+        rel = pos - obj
+        if np.any(np.abs(np.hypot(*rel.T) - self.cage.radius) > 0.4):
+            return False
+        ang = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
+        gaps = np.diff(np.concatenate([ang, [ang[0] + 2 * math.pi]]))
+        chord = 2 * self.cage.radius * np.sin(gaps / 2) - 0.30
+        return bool(np.all(chord < self.cage.d_min))
+
+    def _finish(self, phase: str, reason: str) -> None:
+        if self.phase in ("success", "failure", "aborted"):
+            return
+        self.phase = phase
+        self.reason = reason
+        log.info("task %s: %s", phase, reason)
+        if phase != "aborted":
+            self._broadcast(flag="abort" if phase == "failure" else "hold")
+        self.done.set()
+
+    def status(self) -> TaskStatus:
+        with self._lock:
+            modes = Counter(Mode(s.mode).name for s in self.states.values())
+        e = self.metrics.errors
+        self._status_seq += 1
+        return TaskStatus(
+            seq=self._status_seq,
+            stamp=self.now,
+            phase=self.phase,  # type: ignore[arg-type]
+            robots_alive=len(self.alive),
+            modes=dict(modes),
+            t_first_closure=self.metrics.t_first_closure,
+            t_all_transport=self.metrics.t_all_transport,
+            t_success=self.metrics.t_success,
+            tracking_error=e[-1] if e else None,
+            rmse=float(np.sqrt(np.mean(np.square(e)))) if e else None,
+            reason=getattr(self, "reason", ""),
+        )
+
+    def results(self) -> dict[str, Any]:
+        return {
+            "success": self.phase == "success",
+            "phase": self.phase,
+            "reason": getattr(self, "reason", ""),
+            **self.metrics.summary(),
+            "sim_time": (self.now - self.t_start) if self.t_start is not None else 0.0,
+            "wall_time": time.monotonic() - self._wall_start,
+            "rejected": dict(
+                self.truth_inbox.rejected + self.state_inbox.rejected + self.control_inbox.rejected
+            ),
+        }
+
+    # --- loop --------------------------------------------------------------------------------
+
+    def run(self, stop: threading.Event, linger: float = 0.0) -> None:
+        entities = [
+            self.session.declare_queryable(self.keys.task, self._on_task_query),
+            self.session.declare_subscriber(self.keys.truth, self._on_truth),
+            self.session.declare_subscriber(self.keys.all_states, self._on_state),
+            self.session.declare_subscriber(
+                f"{self.keys.root}/supervisor/control", self._on_control
+            ),
+            self.session.liveliness().declare_subscriber(
+                self.keys.all_alive, self._on_alive, history=True
+            ),
+        ]
+        self._broadcast()
+        last_status = 0.0
+        last_rebroadcast = time.monotonic()
+        finished_at: float | None = None
+        try:
+            while not stop.is_set():
+                with self._lock:
+                    truths, self._truths = self._truths, []
+                    controls, self._controls = self._controls, []
+                for msg in controls:
+                    self._apply_control(msg)
+                for truth in truths:
+                    self._judge(truth)
+                wall = time.monotonic()
+                if wall - last_status >= 0.5 or (truths and self.done.is_set()):
+                    self.session.put(self.keys.status, encode(self.status()))
+                    last_status = wall
+                if wall - last_rebroadcast >= 1.0:
+                    # Re-broadcast so a robot that missed a change catches up (same seq: no-op).
+                    self.session.put(self.keys.task, encode(self.task))
+                    last_rebroadcast = wall
+                if self.done.is_set():
+                    finished_at = finished_at or wall
+                    if wall - finished_at >= linger:
+                        break
+                stop.wait(0.02)
+        finally:
+            self.session.put(self.keys.status, encode(self.status()))
+            for entity in entities:
+                try:
+                    entity.undeclare()
+                except Exception as exc:
+                    log.debug("undeclare failed: %s", exc)
+
+
+def build_task_parts(sc: Any) -> tuple[ObjectSpec, Trajectory, Cage]:
+    """The broadcast object parameters and trajectory for a scenario."""
+    shape = sc.shape()
+    obj = ObjectSpec(
+        d_min=shape.d_min, d_max=shape.d_max, eps=sc.eps, enclosing_radius=shape.enclosing_radius
+    )
+    goal = sc.goal
+    if sc.trajectory == "waypoint" and goal is None:
+        rng = np.random.default_rng([sc.seed, 5])
+        a = rng.uniform(0, 2 * math.pi)
+        goal = (sc.object_x + 2.0 * math.cos(a), sc.object_y + 2.0 * math.sin(a))
+    traj = Trajectory(
+        kind=sc.trajectory,
+        speed=sc.speed,
+        goal=goal,
+        heading=sc.heading,
+        length=sc.length,
+        amplitude=sc.amplitude,
+        wavelength=sc.wavelength,
+        points=list(sc.points),
+    )
+    return obj, traj, sc.cage()
+
+
+def write_report(path: Any, sc: Any, results: dict[str, Any]) -> None:
+    """One JSON object per run: the seed and every parameter, then the results."""
+    import json
+    from pathlib import Path
+
+    report = {
+        "seed": sc.seed,
+        "scenario": sc.as_dict(),
+        "controller": sc.params().as_dict(),
+        **results,
+    }
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(report, indent=2, default=str))

@@ -1,0 +1,75 @@
+"""The object's reference trajectory c(t), evaluated by every robot and the supervisor alike."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from swarm.messages import Trajectory
+
+
+def path_points(traj: Trajectory) -> np.ndarray:
+    """The reference path relative to its origin, as a dense polyline (k, 2)."""
+    c, s = math.cos(traj.heading), math.sin(traj.heading)
+    if traj.kind == "waypoint":
+        goal = (
+            np.zeros(2)
+            if traj.goal is None or traj.origin is None
+            else (np.asarray(traj.goal) - np.asarray(traj.origin))
+        )
+        return np.array([[0.0, 0.0], goal])
+    if traj.kind == "linear":
+        return np.array([[0.0, 0.0], [traj.length * c, traj.length * s]])
+    if traj.kind == "sinusoidal":
+        x = np.linspace(0.0, traj.length, max(2, int(traj.length / 0.01) + 1))
+        y = traj.amplitude * np.sin(2 * math.pi * x / traj.wavelength)
+        return np.c_[x * c - y * s, x * s + y * c]
+    return np.array([[0.0, 0.0], *traj.points], dtype=float)
+
+
+def reference_time(traj: Trajectory, now: float) -> float:
+    """Seconds of reference motion so far (time on hold excluded)."""
+    if traj.t0 is None:
+        return 0.0
+    held = traj.paused + (now - traj.held_since if traj.held_since is not None else 0.0)
+    return max(0.0, now - traj.t0 - held)
+
+
+def reference(traj: Trajectory, now: float) -> tuple[np.ndarray | None, np.ndarray]:
+    """(c(t), ċ(t)) in world coordinates; c is None until the trajectory is anchored."""
+    if traj.origin is None or traj.t0 is None:
+        return None, np.zeros(2)
+    pts = path_points(traj)
+    seg = np.diff(pts, axis=0)
+    lengths = np.hypot(*seg.T)
+    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    s = traj.speed * reference_time(traj, now)
+    origin = np.asarray(traj.origin, dtype=float)
+    if cum[-1] <= 0.0 or s >= cum[-1]:
+        return origin + pts[-1], np.zeros(2)
+    k = int(np.searchsorted(cum, s, side="right") - 1)
+    k = min(max(k, 0), len(seg) - 1)
+    frac = (s - cum[k]) / lengths[k] if lengths[k] > 0 else 0.0
+    moving = traj.held_since is None
+    velocity = seg[k] / lengths[k] * traj.speed if (moving and lengths[k] > 0) else np.zeros(2)
+    return origin + pts[k] + frac * seg[k], velocity
+
+
+def final_point(traj: Trajectory) -> np.ndarray | None:
+    if traj.origin is None:
+        return None
+    return np.asarray(traj.origin, dtype=float) + path_points(traj)[-1]
+
+
+def crosstrack_distance(traj: Trajectory, p: np.ndarray) -> float:
+    """Distance from p to the reference path (for the cross-track metric)."""
+    if traj.origin is None:
+        return 0.0
+    pts = path_points(traj) + np.asarray(traj.origin)
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    denom = np.maximum((ab * ab).sum(1), 1e-12)
+    t = np.clip(((p - a) * ab).sum(1) / denom, 0.0, 1.0)
+    closest = a + t[:, None] * ab
+    return float(np.min(np.hypot(*(closest - p).T)))

@@ -1,0 +1,403 @@
+"""The simulated lab floor: pymunk physics of SCARAB robots and an object, plus their sensors.
+
+No I/O: `world_server.py` serves this over Zenoh, and tests or an in-process runner can drive it
+directly. Top-down, no gravity. A robot is an 8 kg disc (the 0.30 m fender) pulled by a kinematic
+control body through force- and torque-capped joints, so it tracks (v, ω) like a differential
+drive and stalls against a load heavier than its ≈ 55 N of traction. The object slides on the
+floor with Coulomb friction μ m g (a pivot and a gear joint to the static body, STACK.md).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymunk
+from pymunk.autogeometry import convex_decomposition
+
+from swarm.messages import LaserScan, Odometry, Pose2D, Power, RobotTruth, WorldTruth
+from swarm.shapes import ObjectShape
+
+G = 9.81
+URG_INCREMENT = 2 * math.pi / 1024  # 0.3515625°
+URG_FIRST, URG_FRONT, URG_LAST = 44, 384, 725
+
+ROBOT_CATEGORY = 0b01
+OBJECT_CATEGORY = 0b10
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The SCARAB as the simulator builds it (CONTROLLER.md, Parameters)."""
+
+    radius: float = 0.15  # fender
+    mass: float = 8.0
+    traction: float = 55.0  # N: 28.2 kg·cm holding torque / 5 cm wheel radius
+    torque: float = 6.0  # N·m cap on turning
+    v_max: float = 0.3
+    w_max: float = 2.9
+    accel_max: float = 1.0  # m/s²
+    alpha_max: float = 10.0  # rad/s²
+    battery_wh: float = 40.0  # ≈ two hours of experiments
+    idle_power_w: float = 15.0
+    drive_power_w: float = 20.0  # extra at full speed
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    tracker_sigma_xy: float = 0.025  # m
+    tracker_sigma_theta: float = math.radians(5.0)
+    laser_beams: int = 61  # of the URG's 682 steps, spread over its 239.77°
+    laser_range_min: float = 0.02
+    laser_range_max: float = 5.6
+    laser_period: float = 0.1  # s (10 Hz)
+
+    def __post_init__(self) -> None:
+        if self.tracker_sigma_xy < 0 or self.tracker_sigma_theta < 0:
+            raise ValueError("tracker noise must be >= 0")
+        if not 2 <= self.laser_beams <= URG_LAST - URG_FIRST + 1:
+            raise ValueError(f"laser_beams must be in [2, 682], got {self.laser_beams}")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    dt: float = 0.05  # control period (s)
+    substeps: int = 10
+    seed: int = 0
+    robot: RobotSpec = field(default_factory=RobotSpec)
+    sensors: SensorSpec = field(default_factory=SensorSpec)
+    arena: float | None = None  # side of a square walled arena centred on the origin, or open
+
+    def __post_init__(self) -> None:
+        if not (0 < self.dt <= 1.0):
+            raise ValueError(f"dt must be in (0, 1] s, got {self.dt}")
+        if self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+
+
+@dataclass
+class _Robot:
+    key: str
+    slot: int
+    body: pymunk.Body
+    shape: pymunk.Circle
+    control: pymunk.Body
+    rng: np.random.Generator
+    v_cmd: float = 0.0
+    w_cmd: float = 0.0
+    v_act: float = 0.0  # after acceleration limits
+    w_act: float = 0.0
+    odom: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    energy_wh: float = 0.0
+
+
+class World:
+    """Robots, one object, optional walls; stepped one control period at a time."""
+
+    def __init__(self, config: WorldConfig, obj: ObjectShape, object_pose: Pose2D) -> None:
+        self.config = config
+        self.shape = obj
+        self.time = 0.0
+        self.tick = 0
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.robots: dict[str, _Robot] = {}
+        self._slots = 0
+        self._object_rng = np.random.default_rng([config.seed, 1_000_003])
+        self.object_body = self._build_object(obj, object_pose)
+        if config.arena:
+            self._build_walls(config.arena)
+
+    # --- construction ----------------------------------------------------------------------
+
+    def _build_object(self, obj: ObjectShape, pose: Pose2D) -> pymunk.Body:
+        body = pymunk.Body()
+        # Place the body so the object's reference point (enclosing-circle centre) is at pose.
+        ref = obj.centre
+        shapes: list[pymunk.Shape] = []
+        if obj.hole is not None:  # ring: segments along the mid-line of the wall
+            outer = np.hypot(*obj.outline.T).max()
+            inner = np.hypot(*obj.hole.T).max()
+            mid, half = (outer + inner) / 2, (outer - inner) / 2
+            k = len(obj.outline)
+            a = np.linspace(0, 2 * math.pi, k, endpoint=False)
+            pts = mid * np.c_[np.cos(a), np.sin(a)] - ref
+            for i in range(k):
+                shapes.append(pymunk.Segment(body, tuple(pts[i]), tuple(pts[(i + 1) % k]), half))
+        else:
+            line = [tuple(p - ref) for p in obj.outline]
+            pieces = convex_decomposition([*line, line[0]], 0.001)
+            for piece in pieces:
+                shapes.append(pymunk.Poly(body, piece))
+        total = sum(_shape_area(s) for s in shapes)
+        for s in shapes:
+            s.mass = obj.mass * _shape_area(s) / total
+            s.friction = 0.6
+            s.filter = pymunk.ShapeFilter(categories=OBJECT_CATEGORY)
+        body.position = (pose.x, pose.y)
+        body.angle = pose.theta
+        self.space.add(body, *shapes)
+        self._object_shapes = shapes
+        # Floor friction: pivot (linear) and gear (angular) joints with capped force, no bias.
+        radius_of_gyration = math.sqrt(body.moment / body.mass)
+        pivot = pymunk.PivotJoint(self.space.static_body, body, (0, 0), body.center_of_gravity)
+        gear = pymunk.GearJoint(self.space.static_body, body, 0.0, 1.0)
+        for joint, cap in ((pivot, 1.0), (gear, radius_of_gyration)):
+            joint.max_bias = 0.0
+            joint.max_force = obj.friction * obj.mass * G * cap
+        self.space.add(pivot, gear)
+        return body
+
+    def _build_walls(self, side: float) -> None:
+        h = side / 2
+        corners = [(-h, -h), (h, -h), (h, h), (-h, h)]
+        for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+            wall = pymunk.Segment(self.space.static_body, a, b, 0.02)
+            wall.friction = 0.6
+            self.space.add(wall)
+
+    def add_robot(self, key: str, pose: Pose2D) -> None:
+        """Put a robot on the floor; its noise stream depends on the seed and its slot only."""
+        if key in self.robots:
+            raise ValueError(f"robot {key!r} already exists")
+        spec = self.config.robot
+        body = pymunk.Body(spec.mass, pymunk.moment_for_circle(spec.mass, 0, spec.radius))
+        body.position = (pose.x, pose.y)
+        body.angle = pose.theta
+        shape = pymunk.Circle(body, spec.radius)
+        shape.friction = 0.6
+        shape.filter = pymunk.ShapeFilter(categories=ROBOT_CATEGORY)
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        control.position = body.position
+        pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
+        pivot.max_bias = 0.0
+        pivot.max_force = spec.traction
+        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
+        gear.max_bias = 0.0
+        gear.max_force = spec.torque
+        self.space.add(body, shape, control, pivot, gear)
+        slot = self._slots
+        self._slots += 1
+        self.robots[key] = _Robot(
+            key,
+            slot,
+            body,
+            shape,
+            control,
+            np.random.default_rng([self.config.seed, slot]),
+            odom=[pose.x, pose.y, pose.theta],
+        )
+
+    def remove_robot(self, key: str) -> None:
+        robot = self.robots.pop(key)
+        self.space.remove(*robot.body.constraints)
+        self.space.remove(robot.body, robot.shape, robot.control)
+
+    # --- stepping --------------------------------------------------------------------------
+
+    def set_command(self, key: str, v: float, w: float) -> tuple[float, float]:
+        """Saturate (v, ω) to the robot's limits by scaling both, and latch it."""
+        if not (math.isfinite(v) and math.isfinite(w)):
+            raise ValueError(f"command for {key!r} is not finite: v={v}, w={w}")
+        spec = self.config.robot
+        scale = min(
+            1.0,
+            spec.v_max / abs(v) if abs(v) > spec.v_max else 1.0,
+            spec.w_max / abs(w) if abs(w) > spec.w_max else 1.0,
+        )
+        robot = self.robots[key]
+        robot.v_cmd, robot.w_cmd = v * scale, w * scale
+        return robot.v_cmd, robot.w_cmd
+
+    def step(self) -> None:
+        """Advance one control period (in `substeps` physics steps)."""
+        cfg = self.config
+        h = cfg.dt / cfg.substeps
+        spec = cfg.robot
+        for _ in range(cfg.substeps):
+            for r in self.robots.values():
+                r.v_act += float(
+                    np.clip(r.v_cmd - r.v_act, -spec.accel_max * h, spec.accel_max * h)
+                )
+                r.w_act += float(
+                    np.clip(r.w_cmd - r.w_act, -spec.alpha_max * h, spec.alpha_max * h)
+                )
+                heading = r.body.angle
+                r.control.velocity = (r.v_act * math.cos(heading), r.v_act * math.sin(heading))
+                r.control.angular_velocity = r.w_act
+                # Stepper odometry counts commanded steps, so it drifts when the robot stalls.
+                r.odom[0] += r.v_act * math.cos(r.odom[2]) * h
+                r.odom[1] += r.v_act * math.sin(r.odom[2]) * h
+                r.odom[2] += r.w_act * h
+                power = spec.idle_power_w + spec.drive_power_w * abs(r.v_act) / spec.v_max
+                r.energy_wh += power * h / 3600.0
+            self.space.step(h)
+        self.time = round(self.time + cfg.dt, 9)
+        self.tick += 1
+
+    # --- sensors ---------------------------------------------------------------------------
+
+    def tracker_pose(self, key: str) -> Pose2D:
+        """The overhead tracker's noisy pose of a robot's axle centre."""
+        r = self.robots[key]
+        s = self.config.sensors
+        nx, ny, nt = r.rng.standard_normal(3)
+        return Pose2D(
+            float(r.body.position.x + s.tracker_sigma_xy * nx),
+            float(r.body.position.y + s.tracker_sigma_xy * ny),
+            _wrap(float(r.body.angle + s.tracker_sigma_theta * nt)),
+        )
+
+    def object_observation(self, key: str) -> Pose2D:
+        """The tracker's view of the object's reference point, as told to one robot."""
+        r = self.robots[key]
+        s = self.config.sensors
+        nx, ny, nt = r.rng.standard_normal(3)
+        true = self.object_pose()
+        return Pose2D(
+            float(true.x + s.tracker_sigma_xy * nx),
+            float(true.y + s.tracker_sigma_xy * ny),
+            _wrap(float(true.theta + s.tracker_sigma_theta * nt)),
+        )
+
+    def odometry(self, key: str) -> Odometry:
+        r = self.robots[key]
+        return Odometry(r.odom[0], r.odom[1], _wrap(r.odom[2]), r.v_act, r.w_act)
+
+    def power(self, key: str) -> Power:
+        r = self.robots[key]
+        charge = max(0.0, 1.0 - r.energy_wh / self.config.robot.battery_wh)
+        return Power(voltage=10.8 + 1.8 * charge, charge=charge)
+
+    def scan(self, key: str) -> LaserScan:
+        """A URG-04LX scan by ray casting from the robot's centre (its own fender excluded)."""
+        r = self.robots[key]
+        s = self.config.sensors
+        first = (URG_FIRST - URG_FRONT) * URG_INCREMENT
+        last = (URG_LAST - URG_FRONT) * URG_INCREMENT
+        angles = np.linspace(first, last, s.laser_beams)
+        origin = r.body.position
+        query = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS())
+        ranges = []
+        for a in angles:
+            heading = r.body.angle + a
+            end = origin + s.laser_range_max * pymunk.Vec2d(math.cos(heading), math.sin(heading))
+            hit = None
+            for info in self.space.segment_query(origin, end, 0.0, query):
+                if info.shape is r.shape:
+                    continue
+                if hit is None or info.alpha < hit:
+                    hit = info.alpha
+            dist = s.laser_range_max if hit is None else hit * s.laser_range_max
+            ranges.append(float(dist if dist >= s.laser_range_min else s.laser_range_max))
+        return LaserScan(
+            stamp=self.time,
+            angle_min=float(first),
+            angle_max=float(last),
+            angle_increment=float(angles[1] - angles[0]),
+            range_min=s.laser_range_min,
+            range_max=s.laser_range_max,
+            ranges=ranges,
+        )
+
+    # --- ground truth ----------------------------------------------------------------------
+
+    def object_pose(self) -> Pose2D:
+        """The object's reference point (enclosing-circle centre) and heading, exactly."""
+        p = self.object_body.position  # the body origin sits at the reference point
+        return Pose2D(float(p.x), float(p.y), _wrap(float(self.object_body.angle)))
+
+    def robot_truth(self) -> list[RobotTruth]:
+        return [
+            RobotTruth(
+                r.key,
+                float(r.body.position.x),
+                float(r.body.position.y),
+                _wrap(float(r.body.angle)),
+                r.v_act,
+                r.w_act,
+            )
+            for r in self.robots.values()
+        ]
+
+    def robot_positions(self) -> np.ndarray:
+        if not self.robots:
+            return np.zeros((0, 2))
+        return np.array([tuple(r.body.position) for r in self.robots.values()])
+
+    def gaps(self) -> tuple[int, float]:
+        """(pairs interpenetrating by > 1 mm, smallest fender-to-fender distance)."""
+        pos = self.robot_positions()
+        if len(pos) < 2:
+            return 0, 1e6
+        d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1))
+        iu = np.triu_indices(len(pos), 1)
+        gap = d[iu] - 2 * self.config.robot.radius
+        return int(np.sum(gap < -0.001)), float(gap.min())
+
+    def object_contacts(self) -> int:
+        """Robots touching the object (within 5 mm of its surface)."""
+        count = 0
+        margin = self.config.robot.radius + 0.005
+        for r in self.robots.values():
+            p = r.body.position
+            if any(s.point_query(p).distance < margin for s in self._object_shapes):
+                count += 1
+        return count
+
+    def truth(
+        self, clock: str, rejected: dict[str, int] | None = None, dropped: list[str] | None = None
+    ) -> WorldTruth:
+        overlaps, min_gap = self.gaps()
+        return WorldTruth(
+            tick=self.tick,
+            stamp=self.time,
+            clock=clock,
+            robots=self.robot_truth(),  # type: ignore[arg-type]
+            object=self.object_pose(),
+            object_contacts=self.object_contacts(),
+            overlaps=overlaps,
+            min_robot_gap=min_gap,
+            rejected=dict(rejected or {}),
+            dropped_robots=list(dropped or []),
+        )
+
+
+def spawn_poses(
+    count: int,
+    centre: tuple[float, float],
+    r_inner: float,
+    r_outer: float,
+    min_separation: float,
+    seed: int,
+) -> list[Pose2D]:
+    """Uniform starts in an annulus with a minimum separation and random headings (E1 setup)."""
+    if count < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    if not 0 <= r_inner < r_outer:
+        raise ValueError(f"need 0 <= r_inner < r_outer, got {r_inner}, {r_outer}")
+    rng = np.random.default_rng([seed, 7])
+    poses: list[Pose2D] = []
+    for _ in range(200_000):
+        if len(poses) == count:
+            return poses
+        rad = math.sqrt(rng.uniform(r_inner**2, r_outer**2))
+        ang = rng.uniform(0, 2 * math.pi)
+        x, y = centre[0] + rad * math.cos(ang), centre[1] + rad * math.sin(ang)
+        if all(math.hypot(x - p.x, y - p.y) >= min_separation for p in poses):
+            poses.append(Pose2D(x, y, rng.uniform(-math.pi, math.pi)))
+    raise ValueError(
+        f"cannot place {count} robots {min_separation} m apart in the annulus "
+        f"[{r_inner}, {r_outer}] m"
+    )
+
+
+def _shape_area(s: pymunk.Shape) -> float:
+    if isinstance(s, pymunk.Segment):
+        return 2 * s.radius * (s.b - s.a).length + math.pi * s.radius**2
+    return pymunk.area_for_poly(s.get_vertices())
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi

@@ -1,0 +1,324 @@
+"""The world server: the physics `World` served over Zenoh behind the HAL's messages.
+
+Each robot hears only its own `SensorFrame` (tracker pose, object seen by the tracker, odometry,
+power, laser). Ground truth goes out on its own key for the supervisor, dashboard and recorder,
+never to agents. Two clocks: `realtime` (wall-clock paced, commands applied as they come, a motor
+watchdog) and `lockstep` (tick k+1 only after every robot answered tick k; deterministic).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import zenoh
+
+from swarm import bus
+from swarm.messages import MotorCommand, Pose2D, SensorFrame, WorldCommand, encode
+from swarm.world import World, spawn_poses
+
+log = logging.getLogger("swarm.world")
+
+WATCHDOG_S = 0.5
+EXPECT_RADIUS = 3.5  # lockstep barrier: robots within this distance (m, truth) are waited for
+
+
+@dataclass
+class _Latest:
+    cmd: MotorCommand
+    received: float
+
+
+class WorldServer:
+    """Serves one `World` on the bus until `stop` is set."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: bus.Keys,
+        world: World,
+        clock: str = "realtime",
+        spawn: list[Pose2D] | None = None,
+        expected_robots: int = 0,
+        lockstep_timeout: float = 5.0,
+        remove_departed: bool = True,
+        spawn_region: tuple[float, float, float, float] = (0.0, 0.0, 1.6, 3.6),
+    ) -> None:
+        if clock not in ("realtime", "lockstep"):
+            raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
+        self.session, self.keys, self.world, self.clock = session, keys, world, clock
+        self.spawn = list(spawn or [])
+        self.spawn_region = spawn_region
+        self.expected = expected_robots
+        self.lockstep_timeout = lockstep_timeout
+        self.remove_departed = remove_departed
+        self.cmd_inbox = bus.Inbox(MotorCommand, "world")
+        self.admin_inbox = bus.Inbox(WorldCommand, "world")
+        self.events: queue.Queue[tuple[str, str, Pose2D | None]] = queue.Queue()
+        self.latest: dict[str, _Latest] = {}
+        self.answered: set[str] = set()  # robots that answered the current lockstep tick
+        self.dropped: list[str] = []
+        self.unknown_robot = 0
+        self._cond = threading.Condition()
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._last_scan_time = -1e9
+        block = clock == "lockstep"
+        self._congestion = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+
+    # --- bus callbacks (zenoh threads: no zenoh calls, no blocking) --------------------------
+
+    def _on_cmd(self, sample: zenoh.Sample) -> None:
+        key_expr = str(sample.key_expr)
+        robot = bus.Keys.robot_of(key_expr)
+        cmd = self.cmd_inbox.decode(key_expr, bus.payload_of(sample))
+        if cmd is None:
+            return
+        with self._cond:
+            if robot not in self.world.robots:
+                self.unknown_robot += 1
+                self.cmd_inbox.reject(key_expr, "unknown robot", robot)
+                return
+            prev = self.latest.get(robot)
+            if prev is not None and cmd.seq <= prev.cmd.seq:
+                self.cmd_inbox.reject(key_expr, "stale", f"seq {cmd.seq} <= {prev.cmd.seq}")
+                return
+            self.latest[robot] = _Latest(cmd, time.monotonic())
+            if self.clock == "lockstep" and cmd.tick == self.world.tick:
+                self.answered.add(robot)
+                self._cond.notify_all()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        robot = bus.Keys.robot_of(str(sample.key_expr))
+        kind = "join" if sample.kind == zenoh.SampleKind.PUT else "leave"
+        self.events.put((kind, robot, None))
+        with self._cond:
+            self._cond.notify_all()
+
+    def _on_admin(self, sample: zenoh.Sample) -> None:
+        msg = self.admin_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+        if msg is not None:
+            self.events.put((msg.action, msg.key, msg.pose))
+
+    # --- membership ---------------------------------------------------------------------------
+
+    def _next_pose(self) -> Pose2D:
+        if self.spawn:
+            return self.spawn.pop(0)
+        cx, cy, r_in, r_out = self.spawn_region
+        taken = self.world.robot_positions()
+        rng = np.random.default_rng([self.world.config.seed, 99, len(self.world.robots)])
+        for _ in range(10_000):
+            rad = math.sqrt(rng.uniform(r_in**2, r_out**2))
+            a = rng.uniform(0, 2 * math.pi)
+            x, y = cx + rad * math.cos(a), cy + rad * math.sin(a)
+            if len(taken) == 0 or np.min(np.hypot(*(taken - (x, y)).T)) > 0.5:
+                return Pose2D(x, y, float(rng.uniform(-math.pi, math.pi)))
+        raise RuntimeError("no free spawn position left")
+
+    def _process_events(self, batch_join: bool = False) -> None:
+        joins: list[tuple[str, Pose2D | None]] = []
+        while True:
+            try:
+                kind, robot, pose = self.events.get_nowait()
+            except queue.Empty:
+                break
+            if kind in ("join", "add"):
+                if robot not in self.world.robots and robot not in [j[0] for j in joins]:
+                    joins.append((robot, pose))
+            elif kind == "leave" and not self.remove_departed:
+                continue
+            elif robot in self.world.robots:
+                self._remove(robot, "left" if kind == "leave" else "removed")
+            elif kind == "remove":
+                log.warning("remove request for unknown robot %r ignored", robot)
+        # Sorted so that lockstep slots (spawn pose, noise stream) do not depend on arrival order.
+        for robot, pose in sorted(joins, key=lambda j: j[0]) if batch_join else joins:
+            with self._cond:
+                self.world.add_robot(robot, pose or self._next_pose())
+            log.info("robot %s joined (%d on the floor)", robot, len(self.world.robots))
+
+    def _remove(self, robot: str, why: str) -> None:
+        with self._cond:
+            self.world.remove_robot(robot)
+            self.latest.pop(robot, None)
+            self.answered.discard(robot)
+        pub = self._publishers.pop(robot, None)
+        if pub is not None:
+            pub.undeclare()
+        log.info("robot %s %s (%d on the floor)", robot, why, len(self.world.robots))
+
+    # --- publishing ---------------------------------------------------------------------------
+
+    def _publisher(self, robot: str) -> zenoh.Publisher:
+        pub = self._publishers.get(robot)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                self.keys.sensors(robot),
+                congestion_control=self._congestion,
+                priority=zenoh.Priority.INTERACTIVE_HIGH,
+                express=True,
+            )
+            self._publishers[robot] = pub
+        return pub
+
+    def _publish_frames(self, expect_from: set[str]) -> None:
+        w = self.world
+        with_scan = w.time - self._last_scan_time >= w.config.sensors.laser_period - 1e-9
+        if with_scan:
+            self._last_scan_time = w.time
+        lockstep = self.clock == "lockstep"
+        positions = {t.key: (t.x, t.y) for t in w.robot_truth()} if lockstep else {}
+        for robot in list(w.robots):
+            expect: list[str] = []
+            if lockstep:
+                x, y = positions[robot]
+                expect = sorted(
+                    k
+                    for k in expect_from
+                    if k != robot
+                    and k in positions
+                    and math.hypot(positions[k][0] - x, positions[k][1] - y) <= EXPECT_RADIUS
+                )
+            frame = SensorFrame(
+                tick=w.tick,
+                stamp=w.time,
+                dt=w.config.dt,
+                pose=w.tracker_pose(robot),
+                odom=w.odometry(robot),
+                power=w.power(robot),
+                object=w.object_observation(robot),
+                scan=w.scan(robot) if with_scan else None,
+                lockstep=lockstep,
+                expect=expect,
+            )
+            self._publisher(robot).put(encode(frame))
+
+    def _publish_truth(self) -> None:
+        rejected = dict(self.cmd_inbox.rejected + self.admin_inbox.rejected)
+        self.session.put(
+            self.keys.truth,
+            encode(self.world.truth(self.clock, rejected, self.dropped)),
+            congestion_control=zenoh.CongestionControl.DROP,
+        )
+
+    # --- loops --------------------------------------------------------------------------------
+
+    def run(self, stop: threading.Event) -> None:
+        subs = [
+            self.session.declare_subscriber(self.keys.all_cmds, self._on_cmd),
+            self.session.declare_subscriber(self.keys.world_admin, self._on_admin),
+            self.session.liveliness().declare_subscriber(
+                self.keys.all_alive, self._on_alive, history=True
+            ),
+        ]
+        token = self.session.liveliness().declare_token(self.keys.world_alive)
+        try:
+            if self.clock == "lockstep":
+                self._run_lockstep(stop)
+            else:
+                self._run_realtime(stop)
+        finally:
+            for entity in [*subs, token, *self._publishers.values()]:
+                try:
+                    entity.undeclare()
+                except Exception as exc:
+                    log.debug("undeclare failed: %s", exc)
+
+    def _run_realtime(self, stop: threading.Event) -> None:
+        dt = self.world.config.dt
+        next_tick = time.monotonic()
+        while not stop.is_set():
+            self._process_events()
+            now = time.monotonic()
+            with self._cond:
+                for robot in self.world.robots:
+                    latest = self.latest.get(robot)
+                    if latest is None or now - latest.received > WATCHDOG_S:
+                        self.world.set_command(robot, 0.0, 0.0)  # motor watchdog
+                    else:
+                        self.world.set_command(robot, latest.cmd.v, latest.cmd.w)
+                self.world.step()
+            self._publish_frames(set())
+            self._publish_truth()
+            next_tick += dt
+            delay = next_tick - time.monotonic()
+            if delay < -1.0:
+                log.warning("world is %.2f s behind real time; resynchronising", -delay)
+                next_tick = time.monotonic()
+            elif delay > 0:
+                stop.wait(delay)
+
+    def _run_lockstep(self, stop: threading.Event) -> None:
+        while not stop.is_set() and len(self.world.robots) < self.expected:
+            if self.events.qsize() + len(self.world.robots) >= self.expected:
+                self._process_events(batch_join=True)
+                break
+            log.info(
+                "lockstep: waiting for robots (%d of %d announced)",
+                self.events.qsize(),
+                self.expected,
+            )
+            stop.wait(0.2)
+        answered_last: set[str] = set()
+        while not stop.is_set():
+            self._process_events(batch_join=True)
+            with self._cond:
+                self.answered = set()
+            self._publish_frames(answered_last)
+            self._publish_truth()
+            deadline = time.monotonic() + self.lockstep_timeout
+            with self._cond:
+                while not stop.is_set():
+                    missing = set(self.world.robots) - self.answered
+                    if not missing:
+                        break
+                    if not self.events.empty():
+                        # A robot left or joined: drop leavers now so nobody waits for them.
+                        self._cond.release()
+                        try:
+                            self._process_events(batch_join=True)
+                        finally:
+                            self._cond.acquire()
+                        continue
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0:
+                        break
+                    self._cond.wait(min(remaining, 0.1))
+                missing = set(self.world.robots) - self.answered
+            if stop.is_set():
+                break
+            for robot in sorted(missing):
+                log.warning(
+                    "lockstep: robot %s did not answer tick %d within %.1f s; dropped",
+                    robot,
+                    self.world.tick,
+                    self.lockstep_timeout,
+                )
+                self.dropped.append(robot)
+                self._remove(robot, "dropped")
+            with self._cond:
+                for robot in self.world.robots:
+                    cmd = self.latest[robot].cmd
+                    self.world.set_command(robot, cmd.v, cmd.w)
+                answered_last = set(self.answered)
+                self.world.step()
+
+
+def initial_spawn(
+    count: int,
+    centre: tuple[float, float],
+    cage_radius: float,
+    inner: float,
+    outer: float,
+    seed: int,
+    element_radius: float,
+) -> list[Pose2D]:
+    """E1 starts: an annulus `inner`-`outer` m outside the cage, 2(r + l) + 0.1 m apart."""
+    return spawn_poses(
+        count, centre, cage_radius + inner, cage_radius + outer, 2 * element_radius + 0.1, seed
+    )
