@@ -45,6 +45,7 @@ class Scenario:
     tracker_sigma_theta_deg: float = 5.0
     laser_beams: int = 61
     global_closure: bool = False
+    reference_governor: bool = True  # supervisor holds c(t) while the object lags (see supervisor)
     controller: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

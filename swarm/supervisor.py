@@ -92,10 +92,16 @@ class Supervisor:
         duration: float = 600.0,
         global_closure: bool = False,
         autostart: bool = True,
+        governor: tuple[float, float] | None = (0.3, 0.15),
     ) -> None:
         self.session, self.keys = session, keys
         self.cage, self.offset, self.duration = cage, offset, duration
         self.global_closure_mode = global_closure
+        # Robustness measure (named, switchable, reported): a reference governor that holds c(t)
+        # while the object lags it by more than governor[0] m, resuming below governor[1] m, so a
+        # cage that regressed to SURROUND is not left behind by a reference that kept running.
+        self.governor = governor
+        self._governor_hold = False
         self.task = Task(
             seq=1,
             stamp=0.0,
@@ -268,6 +274,9 @@ class Supervisor:
             assert c is not None
             err = float(np.hypot(*(obj - c)))
             m.errors.append(err)
+            if self.governor is not None:
+                self._govern(err, traj)
+                traj = self.task.trajectory
             m.crosstrack.append(crosstrack_distance(traj, obj))
             if err > 2 * self.cage.radius + 0.5:
                 m.escaped = True
@@ -286,6 +295,20 @@ class Supervisor:
                 self._near_goal_since = None
         if elapsed > self.duration:
             self._finish("failure", f"timeout after {self.duration:.0f} s")
+
+    def _govern(self, err: float, traj: Trajectory) -> None:
+        assert self.governor is not None
+        hold_above, resume_below = self.governor
+        if not self._governor_hold and err > hold_above and traj.held_since is None:
+            self._governor_hold = True
+            self._broadcast(trajectory=msgspec.structs.replace(traj, held_since=self.now))
+        elif self._governor_hold and err < resume_below and traj.held_since is not None:
+            self._governor_hold = False
+            self._broadcast(
+                trajectory=msgspec.structs.replace(
+                    traj, paused=traj.paused + self.now - traj.held_since, held_since=None
+                )
+            )
 
     def _global_closure(self, truth: WorldTruth) -> bool:
         """The paper's hardware runs: closure from the overhead view — no gap on the ring the

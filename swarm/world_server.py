@@ -267,6 +267,9 @@ class WorldServer:
         answered_last: set[str] = set()
         while not stop.is_set():
             self._process_events(batch_join=True)
+            if not self.world.robots:
+                stop.wait(0.05)  # simulated time stands still with nobody on the floor
+                continue
             with self._cond:
                 self.answered = set()
             self._publish_frames(answered_last)
