@@ -203,10 +203,10 @@ class WorldTruth(Struct, frozen=True):
 
 
 class WorldCommand(Struct, frozen=True):
-    """Admin requests to the world: add or remove a robot body."""
+    """Admin requests to the world: add, remove or place (teleport) a robot body."""
 
     seq: Count
-    action: Literal["add", "remove"]
+    action: Literal["add", "remove", "place"]
     key: RobotKey
     pose: Pose2D | None = None
 

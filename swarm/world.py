@@ -167,7 +167,9 @@ class World:
         body.angle = pose.theta
         shape = pymunk.Circle(body, spec.radius)
         shape.friction = 0.6
-        shape.filter = pymunk.ShapeFilter(categories=ROBOT_CATEGORY)
+        slot = self._slots
+        # A group per robot, so its own laser never sees its own fender.
+        shape.filter = pymunk.ShapeFilter(group=slot + 1, categories=ROBOT_CATEGORY)
         control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         control.position = body.position
         pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
@@ -177,7 +179,6 @@ class World:
         gear.max_bias = 0.0
         gear.max_force = spec.torque
         self.space.add(body, shape, control, pivot, gear)
-        slot = self._slots
         self._slots += 1
         self.robots[key] = _Robot(
             key,
@@ -188,6 +189,18 @@ class World:
             np.random.default_rng([self.config.seed, slot]),
             odom=[pose.x, pose.y, pose.theta],
         )
+
+    def place_robot(self, key: str, pose: Pose2D) -> None:
+        """Teleport a robot (at rest); its odometry restarts at the new pose."""
+        r = self.robots[key]
+        for body in (r.body, r.control):
+            body.position = (pose.x, pose.y)
+            body.angle = pose.theta
+            body.velocity = (0.0, 0.0)
+            body.angular_velocity = 0.0
+        r.v_act = r.w_act = r.v_cmd = r.w_cmd = 0.0
+        r.odom = [pose.x, pose.y, pose.theta]
+        self.space.reindex_shapes_for_body(r.body)
 
     def remove_robot(self, key: str) -> None:
         robot = self.robots.pop(key)
@@ -278,18 +291,17 @@ class World:
         last = (URG_LAST - URG_FRONT) * URG_INCREMENT
         angles = np.linspace(first, last, s.laser_beams)
         origin = r.body.position
-        query = pymunk.ShapeFilter(mask=pymunk.ShapeFilter.ALL_MASKS())
+        query = pymunk.ShapeFilter(group=r.shape.filter.group)
         ranges = []
+        ox, oy = origin
         for a in angles:
             heading = r.body.angle + a
-            end = origin + s.laser_range_max * pymunk.Vec2d(math.cos(heading), math.sin(heading))
-            hit = None
-            for info in self.space.segment_query(origin, end, 0.0, query):
-                if info.shape is r.shape:
-                    continue
-                if hit is None or info.alpha < hit:
-                    hit = info.alpha
-            dist = s.laser_range_max if hit is None else hit * s.laser_range_max
+            end = (
+                ox + s.laser_range_max * math.cos(heading),
+                oy + s.laser_range_max * math.sin(heading),
+            )
+            info = self.space.segment_query_first(origin, end, 0.0, query)
+            dist = s.laser_range_max if info is None else info.alpha * s.laser_range_max
             ranges.append(float(dist if dist >= s.laser_range_min else s.laser_range_max))
         return LaserScan(
             stamp=self.time,
@@ -340,8 +352,12 @@ class World:
         """Robots touching the object (within 5 mm of its surface)."""
         count = 0
         margin = self.config.robot.radius + 0.005
+        centre = self.object_body.position
+        reach = self.shape.enclosing_radius + margin
         for r in self.robots.values():
             p = r.body.position
+            if (p - centre).length > reach:
+                continue
             if any(s.point_query(p).distance < margin for s in self._object_shapes):
                 count += 1
         return count

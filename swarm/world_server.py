@@ -127,7 +127,13 @@ class WorldServer:
                 kind, robot, pose = self.events.get_nowait()
             except queue.Empty:
                 break
-            if kind in ("join", "add"):
+            if kind == "place":
+                if robot in self.world.robots and pose is not None:
+                    with self._cond:
+                        self.world.place_robot(robot, pose)
+                else:
+                    log.warning("place request for unknown robot %r (or no pose) ignored", robot)
+            elif kind in ("join", "add"):
                 if robot not in self.world.robots and robot not in [j[0] for j in joins]:
                     joins.append((robot, pose))
             elif kind == "leave" and not self.remove_departed:

@@ -470,3 +470,14 @@ def test_robot_beyond_the_workspace_heads_for_the_centre():
         np.array([7.0, 0.0]), math.pi, np.zeros(2), tube_cage(), NeighbourStates.empty()
     )
     assert d.outside_workspace and d.v > 0 and abs(d.w) < 1e-9
+
+
+def test_without_the_contact_guard_a_crowded_team_overlaps():
+    # Why `contact_guard` exists: eqs 12-13 alone let a squeezed robot push into its follower.
+    params = ControllerParams(contact_guard=False)
+    n = 12
+    angles = np.linspace(0, 2 * math.pi, n, endpoint=False)
+    angles += 0.1 * np.random.default_rng(n).standard_normal(n)
+    start = 2.0 * np.c_[np.cos(angles), np.sin(angles)]
+    _, gap = simulate(start, tube_cage(params), params, 12000, dt=0.003)
+    assert gap < -0.01

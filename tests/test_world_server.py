@@ -1,14 +1,16 @@
 """The world server and the simulated HAL: real processes through a real router."""
 
+import json
 import math
 import time
 
 import msgspec
+import numpy as np
 import pytest
 
 from swarm import bus
 from swarm.hal.simulated import SimulatedHAL
-from swarm.messages import WorldTruth
+from swarm.messages import Pose2D, WorldCommand, WorldTruth, encode
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(90)]
 
@@ -110,3 +112,158 @@ def test_lockstep_is_bit_for_bit_reproducible(procs, router, run_id):
     c = lockstep_trace(procs, router, run_id + "c", seed=4)
     assert a == b
     assert a != c
+
+
+def scenario_world(
+    procs, router, run_id, tmp_path, clock="lockstep", robots=1, arena=None, **scenario
+):
+    lines = [f"{k} = {json.dumps(v)}" for k, v in scenario.items()]
+    path = tmp_path / f"{run_id}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    extra = ["--arena", str(arena)] if arena else []
+    procs.start(
+        "world",
+        "world",
+        "--connect",
+        router,
+        "--run",
+        run_id,
+        "--scenario",
+        str(path),
+        "--clock",
+        clock,
+        "--robots",
+        str(robots),
+        *extra,
+    )
+
+
+def place(session, keys, key, x, y, theta, seq=1):
+    session.put(
+        keys.world_admin,
+        encode(WorldCommand(seq=seq, action="place", key=key, pose=Pose2D(x, y, theta))),
+    )
+
+
+def drive(hal, v, w, ticks):
+    frames = []
+    for _ in range(ticks):
+        frame = hal.wait_frame(5.0)
+        assert frame is not None
+        frames.append(frame)
+        hal.set_velocity(v, w)
+    return frames
+
+
+@pytest.mark.parametrize(("mass", "friction", "moves"), [(2.0, 0.5, True), (300.0, 1.0, False)])
+def test_pushes_a_light_object_and_stalls_against_a_heavy_one(
+    procs, router, session, run_id, tmp_path, mass, friction, moves
+):
+    scenario_world(procs, router, run_id, tmp_path, object_mass=mass, object_friction=friction)
+    keys = bus.Keys(run_id)
+    hal = SimulatedHAL(session, keys, "pusher")
+    try:
+        drive(hal, 0.0, 0.0, 2)
+        place(session, keys, "pusher", -0.5, 0.0, 0.0)  # 5 cm from the ring, facing it
+        drive(hal, 0.0, 0.0, 2)
+        frames = drive(hal, 0.25, 0.0, 60)  # 3 s
+        truth = latest_truth(session, keys)
+        robot = truth.robots[0]
+        if moves:
+            assert truth.object.x > 0.25
+            assert robot.x > -0.3
+        else:
+            assert abs(truth.object.x) < 0.01
+            assert robot.x < -0.44  # stalled against the ring
+            assert frames[-1].odom.x > 0.0  # stepper odometry drifts: it counted the steps
+    finally:
+        hal.close()
+
+
+def test_laser_sees_the_wall_and_the_object(procs, router, session, run_id, tmp_path):
+    scenario_world(procs, router, run_id, tmp_path, arena=6.0, laser_beams=61)
+    keys = bus.Keys(run_id)
+    hal = SimulatedHAL(session, keys, "looker")
+    try:
+        drive(hal, 0.0, 0.0, 2)
+        place(session, keys, "looker", -1.5, 0.0, 0.0)
+        frames = drive(hal, 0.0, 0.0, 6)
+        scan = next(f.scan for f in reversed(frames) if f.scan is not None)
+        assert len(scan.ranges) == 61
+        assert scan.angle_min == pytest.approx(-(384 - 44) * 2 * math.pi / 1024)
+        assert scan.angle_max == pytest.approx((725 - 384) * 2 * math.pi / 1024)
+        front = scan.ranges[round(-scan.angle_min / scan.angle_increment)]  # beam closest to 0
+        assert front == pytest.approx(1.5 - 0.30, abs=0.01)  # the ring's outer surface
+        # +119.9°: the first of the walls y = 3 and x = -3 (2 cm thick) along the last beam.
+        a = scan.angle_max
+        expected = min((3.0 - 0.02) / math.sin(a), (3.0 - 0.02 - 1.5) / -math.cos(a))
+        assert scan.ranges[-1] == pytest.approx(expected, abs=0.01)
+    finally:
+        hal.close()
+
+
+def test_tracker_noise_has_the_configured_statistics(procs, router, session, run_id, tmp_path):
+    scenario_world(
+        procs,
+        router,
+        run_id,
+        tmp_path,
+        tracker_sigma_xy=0.025,
+        tracker_sigma_theta_deg=5.0,
+        seed=11,
+    )
+    keys = bus.Keys(run_id)
+    hal = SimulatedHAL(session, keys, "still")
+    try:
+        frames = drive(hal, 0.0, 0.0, 400)
+    finally:
+        hal.close()
+    xs = np.array([f.pose.x for f in frames])
+    ys = np.array([f.pose.y for f in frames])
+    th = np.unwrap(np.array([f.pose.theta for f in frames]))
+    assert np.std(xs) == pytest.approx(0.025, rel=0.15)
+    assert np.std(ys) == pytest.approx(0.025, rel=0.15)
+    assert np.std(th) == pytest.approx(math.radians(5.0), rel=0.15)
+    ox = np.array([f.object.x for f in frames])
+    assert abs(np.mean(ox)) < 4 * 0.025 / math.sqrt(len(ox))  # unbiased around the truth (0)
+
+
+def test_robots_are_added_and_removed_while_running(procs, router, session, run_id):
+    start_world(procs, router, run_id, "--clock", "realtime")
+    keys = bus.Keys(run_id)
+    hal = SimulatedHAL(session, keys, "first")
+    try:
+        assert hal.wait_frame(5.0) is not None
+        session.put(
+            keys.world_admin,
+            encode(WorldCommand(seq=1, action="add", key="extra", pose=Pose2D(2.0, 2.0, 0.0))),
+        )
+        time.sleep(0.4)
+        assert {r.key for r in latest_truth(session, keys).robots} == {"first", "extra"}
+        session.put(keys.world_admin, encode(WorldCommand(seq=2, action="remove", key="extra")))
+        time.sleep(0.4)
+        assert {r.key for r in latest_truth(session, keys).robots} == {"first"}
+    finally:
+        hal.close()
+    time.sleep(0.4)
+    assert latest_truth(session, keys).robots == []  # the token went, so did the body
+
+
+def test_world_waits_for_a_router_that_is_not_there_yet(procs, run_id):
+    from tests.conftest import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    start_world(procs, endpoint, run_id, "--clock", "realtime")
+    time.sleep(3.0)
+    assert procs.procs[-1].poll() is None
+    assert "waiting for one" in procs.log("world")
+    procs.start("router", "router", "--listen", endpoint)
+    import zenoh
+
+    s = zenoh.open(bus.client_config(endpoint))
+    hal = SimulatedHAL(s, bus.Keys(run_id), "late")
+    try:
+        assert hal.wait_frame(10.0) is not None
+    finally:
+        hal.close()
+        bus.close_quietly(s)

@@ -1,0 +1,163 @@
+"""World server cost per step, and the lockstep tick rate with N HAL processes.
+
+    python -m benchmarks.world [--quick]
+
+Part 1 times the physics step, the tracker and the laser separately, in process, for 4, 20 and 50
+robots. Part 2 starts a real router, a lockstep world and N processes that answer every frame at
+once (`python -m benchmarks.world responder`), and counts ticks per second. Prints tables only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import msgspec
+import zenoh
+
+from swarm import bus
+from swarm.messages import Pose2D, WorldTruth
+from swarm.shapes import torus
+from swarm.world import World, WorldConfig, spawn_poses
+
+
+def per_step_costs(n: int, steps: int = 100) -> tuple[float, float, float]:
+    world = World(WorldConfig(seed=1), torus(), Pose2D(0.0, 0.0, 0.0))
+    for i, pose in enumerate(spawn_poses(n, (0.0, 0.0), 1.6, 4.5, 0.5, 1)):
+        world.add_robot(f"r{i}", pose)
+        world.set_command(f"r{i}", 0.2, 0.4)
+    keys = list(world.robots)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        world.step()
+    physics = (time.perf_counter() - t0) / steps
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        for k in keys:
+            world.tracker_pose(k)
+            world.object_observation(k)
+    tracker = (time.perf_counter() - t0) / steps
+    t0 = time.perf_counter()
+    for _ in range(max(1, steps // 10)):
+        for k in keys:
+            world.scan(k)
+    laser = (time.perf_counter() - t0) / max(1, steps // 10)
+    return physics, tracker, laser
+
+
+def responder(endpoint: str, run: str, key: str) -> int:
+    from swarm.hal.simulated import SimulatedHAL
+
+    stop = threading.Event()
+    bus.install_stop_handlers(stop)
+    session = zenoh.open(bus.client_config(endpoint))
+    hal = SimulatedHAL(session, bus.Keys(run), key)
+    try:
+        while not stop.is_set():
+            if hal.wait_frame(0.5) is not None:
+                hal.set_velocity(0.0, 0.0)
+    finally:
+        hal.close()
+        bus.close_quietly(session)
+    return 0
+
+
+def lockstep_rate(n: int, seconds: float) -> float:
+    from tests.conftest import free_port  # the same free-port rule as the tests
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    run = f"bench{n}"
+    py = sys.executable
+    procs = [
+        subprocess.Popen(
+            [py, "-m", "swarm", "router", "--listen", endpoint],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    time.sleep(0.3)
+    procs.append(
+        subprocess.Popen(
+            [
+                py,
+                "-m",
+                "swarm",
+                "world",
+                "--connect",
+                endpoint,
+                "--run",
+                run,
+                "--clock",
+                "lockstep",
+                "--robots",
+                str(n),
+                "--log-level",
+                "WARNING",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    )
+    for i in range(n):
+        procs.append(
+            subprocess.Popen(
+                [py, "-m", "benchmarks.world", "responder", endpoint, run, f"r{i:03d}"],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
+    session = zenoh.open(bus.client_config(endpoint))
+    dec = msgspec.msgpack.Decoder(WorldTruth)
+    ticks: list[tuple[float, int]] = []
+    sub = session.declare_subscriber(
+        bus.Keys(run).truth,
+        lambda s: ticks.append((time.monotonic(), dec.decode(s.payload.to_bytes()).tick)),
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while (not ticks or ticks[-1][1] < 20) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        start = len(ticks)
+        time.sleep(seconds)
+        window = ticks[start:]
+        if len(window) < 2:
+            return 0.0
+        return (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
+    finally:
+        sub.undeclare()
+        bus.close_quietly(session)
+        for p in reversed(procs):
+            p.send_signal(signal.SIGTERM)
+        for p in reversed(procs):
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "responder":
+        sys.exit(responder(*sys.argv[2:5]))
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--quick", action="store_true", help="fewer sizes, shorter windows")
+    args = parser.parse_args()
+    sizes = (4, 20) if args.quick else (4, 20, 50)
+    print("| robots | physics step (ms) | tracker, all robots (ms) | laser scans, all (ms) |")
+    print("|---:|---:|---:|---:|")
+    for n in sizes:
+        physics, tracker, laser = per_step_costs(n, 50 if args.quick else 200)
+        print(f"| {n} | {physics * 1e3:.2f} | {tracker * 1e3:.2f} | {laser * 1e3:.2f} |")
+    print()
+    print("| robots (HAL processes) | lockstep ticks/s | × real time (dt = 0.05 s) |")
+    print("|---:|---:|---:|")
+    for n in (4,) if args.quick else (4, 20):
+        rate = lockstep_rate(n, 2.0 if args.quick else 5.0)
+        print(f"| {n} | {rate:.0f} | {rate * 0.05:.1f}× |")
+
+
+if __name__ == "__main__":
+    main()
