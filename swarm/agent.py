@@ -51,6 +51,7 @@ class Agent:
         self.state_inbox = bus.Inbox(RobotState, f"agent {self.key}")
         self.task_inbox = bus.Inbox(Task, f"agent {self.key}")
         self.task: Task | None = None
+        self._tasks: dict[int, tuple[Task, Cage]] = {}  # recent tasks by seq (lockstep picks one)
         self.heard: dict[str, _Heard] = {}
         self.cage: Cage | None = None
         self._cond = threading.Condition()
@@ -117,6 +118,10 @@ class Agent:
                 self.task_inbox.reject(key_expr, "invalid", str(exc))
                 return
             self.task, self.cage = task, cage
+            self._tasks[task.seq] = (task, cage)
+            for old in sorted(self._tasks)[:-16]:
+                del self._tasks[old]
+            self._cond.notify_all()
 
     def _fetch_task(self) -> None:
         """A late joiner asks the supervisor's queryable for the current task."""
@@ -147,8 +152,7 @@ class Agent:
 
     def step(self, frame: SensorFrame) -> None:
         """One control period: Fig. 3."""
-        with self._cond:
-            task, cage = self.task, self.cage
+        task, cage = self._task_for(frame)
         p = self.params
         theta = frame.pose.theta
         q = np.array(
@@ -187,6 +191,23 @@ class Agent:
         vx, vy = decision.u
         self._publish(frame, q, theta, float(vx), float(vy), decision)
         self.hal.set_velocity(decision.v, decision.w)
+
+    def _task_for(self, frame: SensorFrame) -> tuple[Task | None, Cage | None]:
+        """The task in force. Lockstep: exactly the one the frame names (waiting briefly for it),
+        so a task change lands on the same tick in every run."""
+        with self._cond:
+            if not frame.lockstep or frame.task_seq == 0:
+                return self.task, self.cage
+            deadline = time.monotonic() + LOCKSTEP_WAIT_S
+            while (self.task is None or self.task.seq < frame.task_seq) and (
+                remaining := deadline - time.monotonic()
+            ) > 0:
+                self._cond.wait(remaining)
+            usable = [seq for seq in self._tasks if seq <= frame.task_seq]
+            if not usable:
+                log.warning("lockstep tick %d: task %d never arrived", frame.tick, frame.task_seq)
+                return self.task, self.cage
+            return self._tasks[max(usable)]
 
     def _await_neighbours(self, frame: SensorFrame) -> None:
         """Lockstep barrier: wait until every expected robot's state for the previous tick is in."""

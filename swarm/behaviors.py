@@ -56,6 +56,10 @@ class ControllerParams:
     gain_approach: float = 60.0
     gain_surround: float = 10.0
     gain_transport: float = 30.0
+    # Deviation (named): K_T scales the rotational term of eq 14 (the paper's is 1). With K_T = 1
+    # an isolated robot already orbits faster than v_max (2 r_cage f ≈ 0.31 m/s on the tube), so
+    # saturation leaves leaders no headroom to pull away and robots bunch instead of spreading.
+    gain_orbit: float = 0.35
     # Trap 3: the interaction length unit (metres) in which the pair terms measure distance.
     length_unit: float = 0.4
     # Trap 1: clamp of d^k - D^k at (D + delta)^k - D^k (metres).
@@ -67,6 +71,9 @@ class ControllerParams:
     d_near_exit: float = 0.8
     # Mode switches must hold this many consecutive ticks (tracker noise would make them chatter).
     debounce_ticks: int = 3
+    # Leaving TRANSPORT (closure lost) must hold longer: a gap that opens for a moment while the
+    # cage moves should not drop the whole team back to SURROUND.
+    debounce_regress_ticks: int = 20
     # [A8] quorum neighbours: "surface" gap |q_j - q_i| - (r_i + r_j) < D_min, or literal "centre"
     # distance < D_min; a member stays until the test fails by `quorum_hysteresis` metres.
     quorum_neighbour_test: Literal["surface", "centre"] = "surface"
@@ -101,6 +108,7 @@ class ControllerParams:
             "gain_approach",
             "gain_surround",
             "gain_transport",
+            "gain_orbit",
             "length_unit",
             "contact_margin",
             "sensing_radius",
@@ -122,10 +130,10 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.quorum_hysteresis must be >= 0, got {self.quorum_hysteresis}"
             )
-        if not (isinstance(self.debounce_ticks, int) and self.debounce_ticks >= 1):
-            raise ValueError(
-                f"ControllerParams.debounce_ticks must be an int >= 1, got {self.debounce_ticks}"
-            )
+        for name in ("debounce_ticks", "debounce_regress_ticks"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"ControllerParams.{name} must be an int >= 1, got {value}")
         choices = {
             "quorum_neighbour_test": ("surface", "centre"),
             "beta0_rule": ("centred", "origin"),
@@ -392,12 +400,12 @@ def control_velocity(
     params: ControllerParams,
     c_dot: Array | None = None,
 ) -> Array:
-    """Eq 14: u_i = −K_N ∇φ_i f(N_i) − ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on)."""
+    """Eq 14: u_i = −K_N ∇φ_i f(N_i) − K_T ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on)."""
     q_i = _finite_point(q_i, "q_i")
     c = _finite_point(c, "c")
     f, g = modulation(q_i, q_nbrs, c, r_cage, params)
     grad = grad_navigation(q_i, c, r_cage, params.workspace_radius, params.beta0_rule)
-    u = -gain * grad * f - curl_stream(q_i, c) * g
+    u = -gain * grad * f - params.gain_orbit * curl_stream(q_i, c) * g
     if params.feedforward and c_dot is not None:
         u = u + _finite_point(c_dot, "c_dot")
     if params.contact_guard:
@@ -693,7 +701,8 @@ class CagingController:
         wanted = desired_mode(
             mode, d_obj <= p.d_near, d_obj > p.d_near_exit, quorum_flag, closure_flag
         )
-        self.mode_state = mode_transition(self.mode_state, wanted, p.debounce_ticks)
+        ticks = p.debounce_regress_ticks if mode == Mode.TRANSPORT else p.debounce_ticks
+        self.mode_state = mode_transition(self.mode_state, wanted, ticks)
         new_mode = self.mode_state.mode
         if new_mode != Mode.TRANSPORT:
             centre = object_centre

@@ -154,6 +154,18 @@ class Keys:
         return f"{self.root}/status"
 
     @property
+    def supervisor_control(self) -> str:
+        return f"{self.root}/supervisor/control"
+
+    @property
+    def supervisor_ack(self) -> str:
+        return f"{self.root}/supervisor/ack"
+
+    @property
+    def supervisor_alive(self) -> str:
+        return f"{self.root}/supervisor/alive"
+
+    @property
     def truth(self) -> str:
         return f"{self.root}/world/truth"
 

@@ -109,6 +109,7 @@ def _world(args: argparse.Namespace) -> int:
             expected_robots=sc.robots if sc.clock == "lockstep" else 0,
             lockstep_timeout=args.lockstep_timeout,
             spawn_region=(*centre, cage.radius + sc.spawn_inner, cage.radius + sc.spawn_outer),
+            supervised=args.supervised,
         )
         log.info(
             "world up: %s, %d robots expected, clock %s, seed %d",
@@ -205,6 +206,11 @@ def build_parser() -> argparse.ArgumentParser:
     _common(p)
     p.add_argument("--arena", type=float, help="side of a walled square arena (m)")
     p.add_argument("--lockstep-timeout", type=float, default=5.0)
+    p.add_argument(
+        "--supervised",
+        action="store_true",
+        help="lockstep: also wait for the supervisor's ack each tick (deterministic)",
+    )
     p.set_defaults(handler=_world)
 
     p = sub.add_parser("agent", help="run one robot's agent")

@@ -100,7 +100,7 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
     session = None
     try:
         group.start("router", ["router", "--listen", endpoint])
-        group.start("world", ["world", *common])
+        group.start("world", ["world", *common, "--supervised"])
         group.start(
             "supervisor", ["supervisor", *common, "--report", str(report), "--exit-when-done"]
         )

@@ -88,6 +88,7 @@ class SensorFrame(Struct, frozen=True):
     scan: LaserScan | None = None
     lockstep: bool = False
     expect: list[RobotKey] = []
+    task_seq: Count = 0  # lockstep: the task (by seq) in force for this tick
 
 
 # --- Agents ------------------------------------------------------------------------------------
@@ -159,6 +160,22 @@ class Task(Struct, frozen=True):
     trajectory: Trajectory
     flag: Flag = "idle"
     global_closure: bool | None = None  # the paper's hardware runs: closure decided globally
+
+
+class SupervisorControl(Struct, frozen=True):
+    """Operator requests to the supervisor (dashboard, scripts): a flag and/or a new trajectory."""
+
+    seq: Count
+    flag: Literal["start", "hold", "resume", "abort"] | None = None
+    trajectory: Trajectory | None = None
+
+
+class SupervisorAck(Struct, frozen=True):
+    """Lockstep only: the supervisor has judged ground truth up to `judged` (-1: none yet) and the
+    task in force is `task_seq`. The world waits for it, so task changes land on a fixed tick."""
+
+    judged: Annotated[int, Meta(ge=-1, le=2**62)]
+    task_seq: Count
 
 
 class TaskStatus(Struct, frozen=True):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+import queue
 import threading
 import time
 from collections import Counter
@@ -25,6 +26,8 @@ from swarm.behaviors import Cage, Mode
 from swarm.messages import (
     ObjectSpec,
     RobotState,
+    SupervisorAck,
+    SupervisorControl,
     Task,
     TaskStatus,
     Trajectory,
@@ -36,14 +39,6 @@ from swarm.trajectory import crosstrack_distance, final_point, reference
 log = logging.getLogger("swarm.supervisor")
 
 SUCCESS_HOLD_S = 2.0
-
-
-class SupervisorControl(msgspec.Struct, frozen=True):
-    """Operator requests (dashboard, scripts): a flag and/or a new trajectory."""
-
-    seq: int
-    flag: str | None = None
-    trajectory: Trajectory | None = None
 
 
 @dataclass
@@ -92,13 +87,15 @@ class Supervisor:
         duration: float = 600.0,
         global_closure: bool = False,
         autostart: bool = True,
-        governor: tuple[float, float] | None = (0.3, 0.15),
+        governor: tuple[float, float, float] | None = (0.6, 0.4, 10.0),
     ) -> None:
         self.session, self.keys = session, keys
         self.cage, self.offset, self.duration = cage, offset, duration
         self.global_closure_mode = global_closure
         # Robustness measure (named, switchable, reported): a reference governor that holds c(t)
-        # while the object lags it by more than governor[0] m, resuming below governor[1] m, so a
+        # while the object lags it by more than governor[0]·r_cage, resuming below
+        # governor[1]·r_cage or after governor[2] s on hold (a concave object may rest off-centre
+        # in its cage for good), so a
         # cage that regressed to SURROUND is not left behind by a reference that kept running.
         self.governor = governor
         self._governor_hold = False
@@ -121,8 +118,10 @@ class Supervisor:
         self.now = 0.0
         self._near_goal_since: float | None = None
         self._lock = threading.Lock()
-        self._truths: list[WorldTruth] = []
-        self._controls: list[SupervisorControl] = []
+        self._inbox: queue.Queue[WorldTruth | SupervisorControl] = queue.Queue()
+        self._history: dict[str, list[RobotState]] = {}  # last states per robot (lockstep)
+        self._last_mode: dict[str, int] = {}
+        self._state_cond = threading.Condition(self._lock)
         self._status_seq = 0
         self._wall_start = time.monotonic()
         self.done = threading.Event()
@@ -133,8 +132,7 @@ class Supervisor:
     def _on_truth(self, sample: zenoh.Sample) -> None:
         truth = self.truth_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if truth is not None:
-            with self._lock:
-                self._truths.append(truth)
+            self._inbox.put(truth)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         key_expr = str(sample.key_expr)
@@ -146,9 +144,11 @@ class Supervisor:
             prev = self.states.get(robot)
             if prev is not None and state.seq <= prev.seq:
                 return
-            if prev is not None and prev.mode == Mode.TRANSPORT and state.mode == Mode.SURROUND:
-                self.metrics.mode_regressions += 1
             self.states[robot] = state
+            hist = self._history.setdefault(robot, [])
+            hist.append(state)
+            del hist[:-4]
+            self._state_cond.notify_all()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         robot = bus.Keys.robot_of(str(sample.key_expr))
@@ -166,8 +166,7 @@ class Supervisor:
         if msg.flag not in (None, "start", "hold", "resume", "abort"):
             self.control_inbox.reject(str(sample.key_expr), "invalid", f"flag {msg.flag!r}")
             return
-        with self._lock:
-            self._controls.append(msg)
+        self._inbox.put(msg)
 
     def _on_task_query(self, query: zenoh.Query) -> None:
         query.reply(self.keys.task, encode(self.task))
@@ -240,9 +239,13 @@ class Supervisor:
         if self.t_start is None:
             self.t_start = truth.stamp
         elapsed = truth.stamp - self.t_start
-        with self._lock:
-            modes = [s.mode for k, s in self.states.items() if k in self.alive or not self.alive]
-            closures = [s.closure for s in self.states.values()]
+        used = self._states_for(truth)
+        modes = [s.mode for s in used.values()]
+        closures = [s.closure for s in used.values()]
+        for robot, s in used.items():
+            if self._last_mode.get(robot) == Mode.TRANSPORT and s.mode == Mode.SURROUND:
+                m.mode_regressions += 1
+            self._last_mode[robot] = s.mode
         obj = np.array([truth.object.x, truth.object.y])
         if m.t_first_closure is None and any(closures):
             m.t_first_closure = elapsed
@@ -296,13 +299,45 @@ class Supervisor:
         if elapsed > self.duration:
             self._finish("failure", f"timeout after {self.duration:.0f} s")
 
+    def _states_for(self, truth: WorldTruth) -> dict[str, RobotState]:
+        """The robots' states to judge `truth` by. In lockstep: exactly each robot's state of the
+        previous tick (waiting briefly for it), so the verdict does not depend on timing."""
+        with self._lock:
+            if truth.clock != "lockstep":
+                return {k: s for k, s in self.states.items() if k in self.alive or not self.alive}
+            want = truth.tick - 1
+            robots = [r.key for r in truth.robots]
+            deadline = time.monotonic() + 2.0
+            while True:
+                missing = [
+                    k
+                    for k in robots
+                    if not self._history.get(k) or self._history[k][-1].tick < want
+                ]
+                remaining = deadline - time.monotonic()
+                if not missing or remaining <= 0 or want < 0:
+                    break
+                self._state_cond.wait(remaining)
+            used = {}
+            for k in robots:
+                for s in reversed(self._history.get(k, [])):
+                    if s.tick <= want:
+                        used[k] = s
+                        break
+            return used
+
     def _govern(self, err: float, traj: Trajectory) -> None:
         assert self.governor is not None
-        hold_above, resume_below = self.governor
-        if not self._governor_hold and err > hold_above and traj.held_since is None:
+        hold_above, resume_below, max_hold = self.governor
+        r = self.cage.radius
+        if not self._governor_hold and err > hold_above * r and traj.held_since is None:
             self._governor_hold = True
             self._broadcast(trajectory=msgspec.structs.replace(traj, held_since=self.now))
-        elif self._governor_hold and err < resume_below and traj.held_since is not None:
+        elif (
+            self._governor_hold
+            and traj.held_since is not None
+            and (err < resume_below * r or self.now - traj.held_since >= max_hold)
+        ):
             self._governor_hold = False
             self._broadcast(
                 trajectory=msgspec.structs.replace(
@@ -330,10 +365,20 @@ class Supervisor:
             return
         self.phase = phase
         self.reason = reason
+        self.t_end = self.now
         log.info("task %s: %s", phase, reason)
         if phase != "aborted":
             self._broadcast(flag="abort" if phase == "failure" else "hold")
         self.done.set()
+
+    def _ack(self, judged: int) -> None:
+        self._judged = judged
+        self.session.put(
+            self.keys.supervisor_ack,
+            encode(SupervisorAck(judged=judged, task_seq=self.task.seq)),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=True,
+        )
 
     def status(self) -> TaskStatus:
         with self._lock:
@@ -360,7 +405,9 @@ class Supervisor:
             "phase": self.phase,
             "reason": getattr(self, "reason", ""),
             **self.metrics.summary(),
-            "sim_time": (self.now - self.t_start) if self.t_start is not None else 0.0,
+            "sim_time": (getattr(self, "t_end", self.now) - self.t_start)
+            if self.t_start is not None
+            else 0.0,
             "wall_time": time.monotonic() - self._wall_start,
             "rejected": dict(
                 self.truth_inbox.rejected + self.state_inbox.rejected + self.control_inbox.rejected
@@ -374,39 +421,43 @@ class Supervisor:
             self.session.declare_queryable(self.keys.task, self._on_task_query),
             self.session.declare_subscriber(self.keys.truth, self._on_truth),
             self.session.declare_subscriber(self.keys.all_states, self._on_state),
-            self.session.declare_subscriber(
-                f"{self.keys.root}/supervisor/control", self._on_control
-            ),
+            self.session.declare_subscriber(self.keys.supervisor_control, self._on_control),
             self.session.liveliness().declare_subscriber(
                 self.keys.all_alive, self._on_alive, history=True
             ),
         ]
+        token = self.session.liveliness().declare_token(self.keys.supervisor_alive)
+        entities.append(token)
         self._broadcast()
+        self._ack(-1)
         last_status = 0.0
         last_rebroadcast = time.monotonic()
         finished_at: float | None = None
         try:
             while not stop.is_set():
-                with self._lock:
-                    truths, self._truths = self._truths, []
-                    controls, self._controls = self._controls, []
-                for msg in controls:
-                    self._apply_control(msg)
-                for truth in truths:
-                    self._judge(truth)
+                try:
+                    item = self._inbox.get(timeout=0.05)
+                except queue.Empty:
+                    item = None
+                if isinstance(item, SupervisorControl):
+                    self._apply_control(item)
+                elif item is not None:
+                    self._judge(item)
+                    if item.clock == "lockstep":
+                        self._ack(item.tick)
                 wall = time.monotonic()
-                if wall - last_status >= 0.5 or (truths and self.done.is_set()):
+                if wall - last_status >= 0.5 or (item is not None and self.done.is_set()):
                     self.session.put(self.keys.status, encode(self.status()))
                     last_status = wall
                 if wall - last_rebroadcast >= 1.0:
                     # Re-broadcast so a robot that missed a change catches up (same seq: no-op).
                     self.session.put(self.keys.task, encode(self.task))
+                    self._ack(self._judged)  # for a world that subscribed after the last ack
                     last_rebroadcast = wall
                 if self.done.is_set():
                     finished_at = finished_at or wall
                     if wall - finished_at >= linger:
                         break
-                stop.wait(0.02)
         finally:
             self.session.put(self.keys.status, encode(self.status()))
             for entity in entities:

@@ -19,7 +19,14 @@ import numpy as np
 import zenoh
 
 from swarm import bus
-from swarm.messages import MotorCommand, Pose2D, SensorFrame, WorldCommand, encode
+from swarm.messages import (
+    MotorCommand,
+    Pose2D,
+    SensorFrame,
+    SupervisorAck,
+    WorldCommand,
+    encode,
+)
 from swarm.world import World, spawn_poses
 
 log = logging.getLogger("swarm.world")
@@ -48,6 +55,7 @@ class WorldServer:
         lockstep_timeout: float = 5.0,
         remove_departed: bool = True,
         spawn_region: tuple[float, float, float, float] = (0.0, 0.0, 1.6, 3.6),
+        supervised: bool = False,
     ) -> None:
         if clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
@@ -59,6 +67,12 @@ class WorldServer:
         self.remove_departed = remove_departed
         self.cmd_inbox = bus.Inbox(MotorCommand, "world")
         self.admin_inbox = bus.Inbox(WorldCommand, "world")
+        self.ack_inbox = bus.Inbox(SupervisorAck, "world")
+        # Lockstep with a supervisor: each tick also waits for its ack (see SupervisorAck).
+        self.supervised = supervised
+        self.judged = -2
+        self.task_seq = 0
+        self.supervisor_present = False
         self.events: queue.Queue[tuple[str, str, Pose2D | None]] = queue.Queue()
         self.latest: dict[str, _Latest] = {}
         self.answered: set[str] = set()  # robots that answered the current lockstep tick
@@ -91,6 +105,22 @@ class WorldServer:
             if self.clock == "lockstep" and cmd.tick == self.world.tick:
                 self.answered.add(robot)
                 self._cond.notify_all()
+
+    def _on_ack(self, sample: zenoh.Sample) -> None:
+        ack = self.ack_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+        if ack is None:
+            return
+        with self._cond:
+            if ack.judged >= self.judged:
+                self.judged, self.task_seq = ack.judged, ack.task_seq
+                self._cond.notify_all()
+
+    def _on_supervisor_alive(self, sample: zenoh.Sample) -> None:
+        with self._cond:
+            self.supervisor_present = sample.kind == zenoh.SampleKind.PUT
+            if not self.supervisor_present:
+                log.warning("supervisor gone: lockstep goes on without its acks")
+            self._cond.notify_all()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         robot = bus.Keys.robot_of(str(sample.key_expr))
@@ -205,7 +235,9 @@ class WorldServer:
             self._publisher(robot).put(encode(frame))
 
     def _publish_truth(self) -> None:
-        rejected = dict(self.cmd_inbox.rejected + self.admin_inbox.rejected)
+        rejected = dict(
+            self.cmd_inbox.rejected + self.admin_inbox.rejected + self.ack_inbox.rejected
+        )
         self.session.put(
             self.keys.truth,
             encode(self.world.truth(self.clock, rejected, self.dropped)),
@@ -218,6 +250,10 @@ class WorldServer:
         subs = [
             self.session.declare_subscriber(self.keys.all_cmds, self._on_cmd),
             self.session.declare_subscriber(self.keys.world_admin, self._on_admin),
+            self.session.declare_subscriber(self.keys.supervisor_ack, self._on_ack),
+            self.session.liveliness().declare_subscriber(
+                self.keys.supervisor_alive, self._on_supervisor_alive, history=True
+            ),
             self.session.liveliness().declare_subscriber(
                 self.keys.all_alive, self._on_alive, history=True
             ),
@@ -260,6 +296,12 @@ class WorldServer:
                 stop.wait(delay)
 
     def _run_lockstep(self, stop: threading.Event) -> None:
+        if self.supervised:
+            log.info("lockstep: waiting for the supervisor")
+        while self.supervised and not stop.is_set() and self.judged < -1:
+            with self._cond:
+                self._cond.wait(0.5)
+        log.info("lockstep: waiting for %d robots", self.expected)
         while not stop.is_set() and len(self.world.robots) < self.expected:
             if self.events.qsize() + len(self.world.robots) >= self.expected:
                 self._process_events(batch_join=True)
@@ -284,7 +326,12 @@ class WorldServer:
             with self._cond:
                 while not stop.is_set():
                     missing = set(self.world.robots) - self.answered
-                    if not missing:
+                    waiting_supervisor = (
+                        self.supervised
+                        and self.supervisor_present
+                        and self.judged < self.world.tick
+                    )
+                    if not missing and not waiting_supervisor:
                         break
                     if not self.events.empty():
                         # A robot left or joined: drop leavers now so nobody waits for them.
@@ -301,6 +348,12 @@ class WorldServer:
                 missing = set(self.world.robots) - self.answered
             if stop.is_set():
                 break
+            if self.supervised and self.supervisor_present and self.judged < self.world.tick:
+                log.warning(
+                    "lockstep: no supervisor ack for tick %d within %.1f s; going on",
+                    self.world.tick,
+                    self.lockstep_timeout,
+                )
             for robot in sorted(missing):
                 log.warning(
                     "lockstep: robot %s did not answer tick %d within %.1f s; dropped",

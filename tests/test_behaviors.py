@@ -383,7 +383,7 @@ def test_controller_walks_through_approach_surround_transport_and_back():
     cage = ring_cage(0.8, n_min=3)
     a = np.linspace(0, 2 * math.pi, 6, endpoint=False)
     ring = 0.8 * np.c_[np.cos(a), np.sin(a)]
-    ctrl = CagingController(ControllerParams(debounce_ticks=2))
+    ctrl = CagingController(ControllerParams(debounce_ticks=2, debounce_regress_ticks=4))
     far = ctrl.step(np.array([3.0, 0.0]), 0.0, np.zeros(2), cage, NeighbourStates.empty())
     assert far.mode == Mode.APPROACH and far.quorum == 0
     closed = NeighbourStates.from_rows([(f"k{i}", *ring[i], int(Mode.SURROUND), 3) for i in (1, 5)])
@@ -393,8 +393,9 @@ def test_controller_walks_through_approach_surround_transport_and_back():
     d = ctrl.step(ring[0], 0.0, np.zeros(2), cage, closed, reference=reference)
     assert np.allclose(d.centre, reference)  # transport re-centres on c(t)
     lost = NeighbourStates.from_rows([("k1", *ring[1], int(Mode.SURROUND), 3)])
-    modes = [ctrl.step(ring[0], 0.0, np.zeros(2), cage, lost).mode for _ in range(3)]
-    assert modes[-1] == Mode.SURROUND
+    modes = [ctrl.step(ring[0], 0.0, np.zeros(2), cage, lost).mode for _ in range(4)]
+    assert modes[2] == Mode.TRANSPORT  # leaving TRANSPORT is debounced longer
+    assert modes[3] == Mode.SURROUND
 
 
 def test_feedforward_is_off_by_default_and_adds_c_dot_when_on():

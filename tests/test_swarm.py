@@ -1,15 +1,37 @@
-"""The swarm end to end: `swarm up` starts real processes that cage and carry the torus."""
+"""The swarm end to end: real agent, world, supervisor and router processes."""
 
 import json
+import math
 import subprocess
 import sys
+import time
 
 import pytest
 
+from swarm.behaviors import Mode
+from swarm.messages import Trajectory
+from tests.swarm_run import SwarmRun
+
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]
 
+LOCKSTEP = {"clock": "lockstep", "seed": 1, "duration": 300.0}
 
-def test_four_robots_cage_and_carry_the_torus_in_lockstep(tmp_path):
+
+@pytest.fixture
+def swarm(procs, router, run_id, tmp_path):
+    runs = []
+
+    def make(suffix="", **scenario):
+        run = SwarmRun(procs, router, run_id + suffix, tmp_path, **scenario)
+        runs.append(run)
+        return run
+
+    yield make
+    for run in runs:
+        run.close()
+
+
+def test_swarm_up_four_robots_carry_the_torus_to_a_waypoint(tmp_path):
     report = tmp_path / "report.json"
     out = subprocess.run(
         [
@@ -22,7 +44,9 @@ def test_four_robots_cage_and_carry_the_torus_in_lockstep(tmp_path):
             "--object",
             "torus",
             "--trajectory",
-            "linear",
+            "waypoint",
+            "--goal",
+            "1.5,1.0",
             "--clock",
             "lockstep",
             "--seed",
@@ -41,7 +65,109 @@ def test_four_robots_cage_and_carry_the_torus_in_lockstep(tmp_path):
     assert report.exists(), out.stdout + out.stderr
     data = json.loads(report.read_text())
     assert data["seed"] == 1 and data["controller"]["length_unit"] == 0.4
+    assert data["scenario"]["goal"] == [1.5, 1.0]
     assert data["success"], data
     assert data["overlaps"] == 0
     assert data["t_first_closure"] is not None and data["t_all_transport"] is not None
+    assert "phase=" in out.stdout  # the live status table
     assert out.returncode == 0
+
+
+def test_lockstep_runs_of_one_seed_give_the_same_result(swarm):
+    results = []
+    for k in range(2):
+        run = swarm(f"x{k}", object="torus", robots=4, trajectory="linear", length=0.5, **LOCKSTEP)
+        run.start(4)
+        data = run.wait_report(200)
+        results.append(
+            {
+                key: data[key]
+                for key in (
+                    "success",
+                    "t_first_closure",
+                    "t_all_transport",
+                    "t_success",
+                    "rmse",
+                    "mode_regressions",
+                    "min_robot_gap",
+                )
+            }
+        )
+    assert results[0] == results[1]
+    assert results[0]["success"]
+
+
+def test_a_robot_killed_in_transport_is_survived(swarm):
+    # Five on the tube, n_min = 4 by the chord rule [A7]: killing one opens a gap the object
+    # passes through, so the neighbours regress; the four left re-cage and finish.
+    run = swarm(
+        object="torus",
+        robots=5,
+        trajectory="linear",
+        length=2.0,
+        controller={"n_min_rule": "chord"},
+        **LOCKSTEP,
+    )
+    run.start(5)
+    run.wait_phase({"transport"}, 200)
+    run.wait_for(
+        lambda: (s := run.latest_status()) and s.modes.get("TRANSPORT", 0) == 5,
+        60,
+        "every robot in TRANSPORT",
+    )
+    killed_at = run.latest_status().stamp
+    run.kill_agent("r03")
+    data = run.wait_report(280)
+    assert data["success"], data
+    after = [(k, s) for k, s in run.states if s.stamp > killed_at]
+    assert all(k != "r03" for k, _ in after[50:])
+    assert data["mode_regressions"] >= 1  # the neighbours noticed the hole and re-caged
+
+
+def test_late_robot_gets_the_task_in_realtime(swarm):
+    run = swarm(object="torus", robots=0, clock="realtime", seed=2, duration=600.0)
+    run.start_world()
+    run.start_supervisor()
+    time.sleep(2.0)  # the task was broadcast before this robot existed
+    run.start_agent("late")
+    run.wait_for(
+        lambda: any(k == "late" and math.hypot(s.vx, s.vy) > 0.05 for k, s in run.states),
+        20,
+        "the late robot moving under the task",
+    )
+    run.wait_for(
+        lambda: any(k == "late" and s.mode == Mode.SURROUND for k, s in run.states),
+        40,
+        "the late robot reaching the cage",
+    )
+
+
+def test_trajectory_change_and_abort(swarm):
+    run = swarm(object="torus", robots=5, trajectory="waypoint", goal=[3.0, 0.0], **LOCKSTEP)
+    run.start(5)
+    run.wait_phase({"transport"}, 200)
+    run.control(trajectory=Trajectory(kind="waypoint", goal=(0.0, 2.0), speed=0.05))
+    run.wait_for(
+        lambda: run.truth and run.truth[-1].object.y > 0.3,
+        150,
+        "the object heading to the new goal",
+    )
+    run.control(flag="abort")
+    data = run.wait_report(60)
+    assert data["phase"] == "aborted"
+    stamp = run.truth[-1].stamp
+    time.sleep(0.5)
+    # Within a period (dt = 0.05 s) of the last ground truth, every robot commands zero.
+    late = [s for _, s in run.states if s.stamp >= stamp + 0.1]
+    assert late and all(s.vx == 0.0 and s.vy == 0.0 for s in late)
+
+
+def test_malformed_task_is_rejected_and_the_swarm_keeps_its_task(swarm, procs):
+    run = swarm(object="torus", robots=4, trajectory="linear", length=1.0, **LOCKSTEP)
+    run.start(4)
+    run.wait_phase({"surround", "transport"}, 200)
+    for payload in (b"\x01\x02garbage", json.dumps({"seq": 999}).encode()):
+        run.session.put(run.keys.task, payload)
+    data = run.wait_report(280)
+    assert data["success"], data
+    assert "dropped Task" in procs.log("agent-r00")

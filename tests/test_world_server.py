@@ -267,3 +267,46 @@ def test_world_waits_for_a_router_that_is_not_there_yet(procs, run_id):
     finally:
         hal.close()
         bus.close_quietly(s)
+
+
+def test_lockstep_drops_a_robot_that_stops_answering(procs, router, session, run_id):
+    start_world(procs, router, run_id, "--clock", "lockstep", "--lockstep-timeout", "1.0", robots=2)
+    keys = bus.Keys(run_id)
+    quiet, talker = SimulatedHAL(session, keys, "quiet"), SimulatedHAL(session, keys, "talker")
+    dec = msgspec.msgpack.Decoder(WorldTruth)
+    truths: list[WorldTruth] = []
+    sub = session.declare_subscriber(
+        keys.truth, lambda s: truths.append(dec.decode(s.payload.to_bytes()))
+    )
+    try:
+        for _ in range(5):
+            for hal in (quiet, talker):
+                assert hal.wait_frame(5.0) is not None
+                hal.set_velocity(0.1, 0.0)
+        # "quiet" hangs (its token stays): the world waits a timeout, drops it, and goes on.
+        ticks = [f.tick for f in drive(talker, 0.1, 0.0, 10)]
+        assert ticks == list(range(5, 15))
+        time.sleep(0.2)
+        truth = truths[-1]
+        assert truth.dropped_robots == ["quiet"]
+        assert [r.key for r in truth.robots] == ["talker"]
+    finally:
+        sub.undeclare()
+        quiet.close()
+        talker.close()
+
+
+def test_hal_drops_malformed_sensor_frames(procs, router, session, run_id):
+    start_world(procs, router, run_id, "--clock", "realtime")
+    keys = bus.Keys(run_id)
+    hal = SimulatedHAL(session, keys, "probe")
+    try:
+        assert hal.wait_frame(5.0) is not None
+        bad = msgspec.msgpack.encode({"tick": 10**6, "stamp": float("nan")})
+        for payload in (b"\x93garbage", bad):
+            session.put(keys.sensors("probe"), payload)
+        frame = hal.wait_frame(2.0)
+        assert frame is not None and frame.tick < 10**6
+        assert sum(hal.inbox.rejected.values()) == 2
+    finally:
+        hal.close()

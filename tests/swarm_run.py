@@ -1,0 +1,129 @@
+"""A swarm of real processes for end-to-end tests, with handles to watch and poke it."""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import zenoh
+
+from swarm import bus
+from swarm.messages import RobotState, SupervisorControl, TaskStatus, WorldTruth, encode
+from tests.procs import Procs
+
+
+def toml_value(v: Any) -> str:
+    """A TOML literal for scenario values (JSON's scalars and arrays are TOML's too)."""
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + " }"
+    return json.dumps(v)
+
+
+class SwarmRun:
+    """Router (already up), world, supervisor and agents of one scenario."""
+
+    def __init__(self, procs: Procs, router: str, run: str, folder: Path, **scenario: Any):
+        self.procs, self.router, self.run, self.folder = procs, router, run, folder
+        self.keys = bus.Keys(run)
+        path = folder / f"{run}.toml"
+        path.write_text("".join(f"{k} = {toml_value(v)}\n" for k, v in scenario.items()))
+        self.scenario = path
+        self.report = folder / f"{run}-report.json"
+        self.agents: dict[str, Any] = {}
+        self.session = zenoh.open(bus.client_config(router))
+        self.status: list[TaskStatus] = []
+        self.states: list[tuple[str, RobotState]] = []
+        self.truth: list[WorldTruth] = []
+        self._lock = threading.Lock()
+        dec_status = msgspec.msgpack.Decoder(TaskStatus)
+        dec_state = msgspec.msgpack.Decoder(RobotState)
+        dec_truth = msgspec.msgpack.Decoder(WorldTruth)
+        self._subs = [
+            self.session.declare_subscriber(
+                self.keys.status, lambda s: self._add(self.status, dec_status, s)
+            ),
+            self.session.declare_subscriber(
+                self.keys.all_states,
+                lambda s: self._add(self.states, dec_state, s, bus.Keys.robot_of(str(s.key_expr))),
+            ),
+            self.session.declare_subscriber(
+                self.keys.truth, lambda s: self._add(self.truth, dec_truth, s)
+            ),
+        ]
+        self._seq = 0
+
+    def _add(self, into: list, dec: Any, sample: zenoh.Sample, tag: str | None = None) -> None:
+        msg = dec.decode(sample.payload.to_bytes())
+        with self._lock:
+            into.append((tag, msg) if tag is not None else msg)
+
+    def common(self) -> list[str]:
+        return ["--connect", self.router, "--run", self.run, "--scenario", str(self.scenario)]
+
+    def start_world(self) -> None:
+        self.procs.start(f"world-{self.run}", "world", *self.common(), "--supervised")
+
+    def start_supervisor(self) -> None:
+        self.supervisor = self.procs.start(
+            f"supervisor-{self.run}",
+            "supervisor",
+            *self.common(),
+            "--report",
+            str(self.report),
+            "--exit-when-done",
+        )
+
+    def start_agent(self, key: str) -> None:
+        self.agents[key] = self.procs.start(f"agent-{key}", "agent", *self.common(), "--key", key)
+
+    def start(self, robots: int) -> None:
+        self.start_world()
+        self.start_supervisor()
+        for i in range(robots):
+            self.start_agent(f"r{i:02d}")
+
+    def kill_agent(self, key: str) -> None:
+        self.agents[key].send_signal(signal.SIGKILL)
+        self.agents[key].wait()
+
+    def control(self, **fields: Any) -> None:
+        self._seq += 1
+        self.session.put(
+            self.keys.supervisor_control, encode(SupervisorControl(seq=self._seq, **fields))
+        )
+
+    def latest_status(self) -> TaskStatus | None:
+        with self._lock:
+            return self.status[-1] if self.status else None
+
+    def wait_for(self, predicate: Any, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            time.sleep(0.05)
+        raise AssertionError(f"timed out waiting for {what}; last status {self.latest_status()}")
+
+    def wait_phase(self, phases: set[str], timeout: float) -> TaskStatus:
+        self.wait_for(
+            lambda: (s := self.latest_status()) is not None and s.phase in phases,
+            timeout,
+            f"phase in {phases}",
+        )
+        status = self.latest_status()
+        assert status is not None
+        return status
+
+    def wait_report(self, timeout: float) -> dict[str, Any]:
+        self.supervisor.wait(timeout)
+        return json.loads(self.report.read_text())
+
+    def close(self) -> None:
+        for sub in self._subs:
+            sub.undeclare()
+        bus.close_quietly(self.session)
