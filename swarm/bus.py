@@ -174,6 +174,14 @@ class Keys:
         return f"{self.root}/world/admin"
 
     @property
+    def world_info(self) -> str:
+        return f"{self.root}/world/info"
+
+    @property
+    def launcher_control(self) -> str:
+        return f"{self.root}/launcher/control"
+
+    @property
     def world_alive(self) -> str:
         return f"{self.root}/world/alive"
 

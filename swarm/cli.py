@@ -173,9 +173,27 @@ def _supervisor(args: argparse.Namespace) -> int:
             global_closure=sc.global_closure,
             autostart=not args.wait_start,
         )
-        sup.run(stop, linger=1.0 if args.exit_when_done else float("inf"))
-        if args.report:
-            write_report(Path(args.report), sc, sup.results())
+
+        def report() -> None:
+            if args.report:
+                write_report(Path(args.report), sc, sup.results())
+
+        sup.run(stop, linger=1.0 if args.exit_when_done else float("inf"), on_done=report)
+        report()
+    finally:
+        bus.close_quietly(session)
+    return 0
+
+
+def _dashboard(args: argparse.Namespace) -> int:
+    from dashboard.app import Dashboard
+
+    configure("dashboard", level=args.log_level)
+    stop = threading.Event()
+    bus.install_stop_handlers(stop)
+    session = bus.open_client(args.connect, "dashboard")
+    try:
+        Dashboard(session, bus.Keys(args.run), host=args.host, port=args.port).run(stop)
     finally:
         bus.close_quietly(session)
     return 0
@@ -226,12 +244,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--exit-when-done", action="store_true")
     p.set_defaults(handler=_supervisor)
 
+    p = sub.add_parser("dashboard", help="run the web dashboard for a run")
+    _common(p, scenario=False)
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8080)
+    p.set_defaults(handler=_dashboard)
+
     p = sub.add_parser("up", help="launch router, world, supervisor and N agents")
     _common(p)
     p.add_argument("--report", help="write the run report (JSON) here")
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--port", type=int, help="router port (default: a free one)")
     p.add_argument("--no-dashboard", action="store_true")
+    p.add_argument("--dashboard-port", type=int, default=8080)
+    p.add_argument(
+        "--wait-start",
+        action="store_true",
+        help="the supervisor waits for Start (from the dashboard)",
+    )
+    p.add_argument(
+        "--exit-when-done",
+        action="store_true",
+        help="with the dashboard too, stop everything when the task ends",
+    )
     p.set_defaults(handler=_up)
     return parser
 

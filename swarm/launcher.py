@@ -19,9 +19,10 @@ import time
 from pathlib import Path
 
 import msgspec
+import zenoh
 
 from swarm import bus
-from swarm.messages import TaskStatus
+from swarm.messages import LauncherCommand, TaskStatus
 from swarm.scenario import Scenario
 
 log = logging.getLogger("swarm.launcher")
@@ -101,20 +102,72 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
     try:
         group.start("router", ["router", "--listen", endpoint])
         group.start("world", ["world", *common, "--supervised"])
-        group.start(
-            "supervisor", ["supervisor", *common, "--report", str(report), "--exit-when-done"]
-        )
-        for i in range(sc.robots):
-            group.start(f"agent-{i:03d}", ["agent", *common, "--key", f"r{i:03d}"])
+        dashboard = not args.no_dashboard
+        exit_when_done = args.exit_when_done or not dashboard
+        sup_args = ["supervisor", *common, "--report", str(report)]
+        if exit_when_done:
+            sup_args.append("--exit-when-done")
+        if args.wait_start:
+            sup_args.append("--wait-start")
+        group.start("supervisor", sup_args)
+        agents: list[str] = []
+
+        def add_agent() -> None:
+            name = f"agent-{len(agents):03d}"
+            group.start(name, ["agent", *common, "--key", f"r{len(agents):03d}"])
+            agents.append(name)
+
+        for _ in range(sc.robots):
+            add_agent()
+        if dashboard:
+            group.start(
+                "dashboard",
+                [
+                    "dashboard",
+                    "--connect",
+                    endpoint,
+                    "--run",
+                    run,
+                    "--port",
+                    str(args.dashboard_port),
+                ],
+            )
+            print(f"dashboard: http://127.0.0.1:{args.dashboard_port}", flush=True)
         session = bus.open_client(endpoint, "up")
+        requests: list[LauncherCommand] = []
+        launcher_inbox = bus.Inbox(LauncherCommand, "up")
+
+        def on_request(sample: zenoh.Sample) -> None:
+            msg = launcher_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+            if msg is not None:
+                requests.append(msg)
+
         sub = session.declare_subscriber(
             bus.Keys(run).status, lambda s: status.append(decoder.decode(s.payload.to_bytes()))
         )
+        req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
+        announced_end = False
         t0 = time.monotonic()
         last_print = 0.0
         while not stop.is_set():
+            while requests:
+                msg = requests.pop(0)
+                running = [a for a in agents if group.procs[a].poll() is None]
+                if msg.action == "add":
+                    add_agent()
+                    print(f"started {agents[-1]}", flush=True)
+                elif running:
+                    group.stop([running[-1]])
+                    print(f"stopped {running[-1]}", flush=True)
             if group.procs["supervisor"].poll() is not None:
                 break
+            if (
+                not announced_end
+                and status
+                and status[-1].phase in ("success", "failure", "aborted")
+            ):
+                print(f"task ended: {status[-1].phase}; Ctrl-C to stop everything", flush=True)
+                announced_end = True
             dead = [n for n in ("router", "world") if group.procs[n].poll() is not None]
             if dead:
                 log.error("%s exited (see its log in %s); stopping the run", dead, folder)
@@ -129,14 +182,15 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
                     flush=True,
                 )
                 last_print = time.monotonic()
-            if time.monotonic() - t0 > sc.duration * 3 + 120:
+            if exit_when_done and time.monotonic() - t0 > sc.duration * 3 + 120:
                 log.error("wall-clock limit reached; stopping")
                 break
             stop.wait(0.1)
         sub.undeclare()
+        req_sub.undeclare()
     finally:
         group.stop(["supervisor"], grace=10.0)
-        group.stop([n for n in group.procs if n.startswith("agent")])
+        group.stop([n for n in group.procs if n.startswith(("agent", "dashboard"))])
         group.stop(["world"])
         if session is not None:
             bus.close_quietly(session)

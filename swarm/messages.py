@@ -219,6 +219,24 @@ class WorldTruth(Struct, frozen=True):
     dropped_robots: list[RobotKey] = []  # lockstep robots dropped for not answering
 
 
+class WorldInfo(Struct, frozen=True):
+    """The world's static description (served on request): what the floor holds, for display."""
+
+    object_name: str
+    outline: list[tuple[Coordinate, Coordinate]]  # object frame, about its reference point
+    hole: list[tuple[Coordinate, Coordinate]] = []
+    robot_radius: Finite = 0.15
+    clock: Literal["realtime", "lockstep"] = "realtime"
+    seed: int = 0
+
+
+class LauncherCommand(Struct, frozen=True):
+    """Operator requests to the launcher: start one more robot process, or stop one."""
+
+    seq: Count
+    action: Literal["add", "remove"]
+
+
 class WorldCommand(Struct, frozen=True):
     """Admin requests to the world: add, remove or place (teleport) a robot body."""
 

@@ -14,6 +14,7 @@ import queue
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -416,7 +417,11 @@ class Supervisor:
 
     # --- loop --------------------------------------------------------------------------------
 
-    def run(self, stop: threading.Event, linger: float = 0.0) -> None:
+    def run(
+        self, stop: threading.Event, linger: float = 0.0, on_done: Callable[[], None] | None = None
+    ) -> None:
+        """Serve until `stop`, or until `linger` seconds after the task ended (`on_done` is
+        called once, when it ends)."""
         entities = [
             self.session.declare_queryable(self.keys.task, self._on_task_query),
             self.session.declare_subscriber(self.keys.truth, self._on_truth),
@@ -455,6 +460,8 @@ class Supervisor:
                     self._ack(self._judged)  # for a world that subscribed after the last ack
                     last_rebroadcast = wall
                 if self.done.is_set():
+                    if finished_at is None and on_done is not None:
+                        on_done()
                     finished_at = finished_at or wall
                     if wall - finished_at >= linger:
                         break

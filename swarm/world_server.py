@@ -25,6 +25,7 @@ from swarm.messages import (
     SensorFrame,
     SupervisorAck,
     WorldCommand,
+    WorldInfo,
     encode,
 )
 from swarm.world import World, spawn_poses
@@ -133,6 +134,19 @@ class WorldServer:
         msg = self.admin_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if msg is not None:
             self.events.put((msg.action, msg.key, msg.pose))
+
+    def _on_info_query(self, query: zenoh.Query) -> None:
+        shape = self.world.shape
+        ref = shape.centre
+        info = WorldInfo(
+            object_name=shape.name,
+            outline=[(float(x), float(y)) for x, y in shape.outline - ref],
+            hole=[] if shape.hole is None else [(float(x), float(y)) for x, y in shape.hole - ref],
+            robot_radius=self.world.config.robot.radius,
+            clock=self.clock,  # type: ignore[arg-type]
+            seed=self.world.config.seed,
+        )
+        query.reply(self.keys.world_info, encode(info))
 
     # --- membership ---------------------------------------------------------------------------
 
@@ -258,6 +272,7 @@ class WorldServer:
                 self.keys.all_alive, self._on_alive, history=True
             ),
         ]
+        subs.append(self.session.declare_queryable(self.keys.world_info, self._on_info_query))
         token = self.session.liveliness().declare_token(self.keys.world_alive)
         try:
             if self.clock == "lockstep":

@@ -13,7 +13,14 @@ import msgspec
 import zenoh
 
 from swarm import bus
-from swarm.messages import RobotState, SupervisorControl, TaskStatus, WorldTruth, encode
+from swarm.messages import (
+    RobotState,
+    SupervisorControl,
+    Task,
+    TaskStatus,
+    WorldTruth,
+    encode,
+)
 from tests.procs import Procs
 
 
@@ -39,10 +46,12 @@ class SwarmRun:
         self.status: list[TaskStatus] = []
         self.states: list[tuple[str, RobotState]] = []
         self.truth: list[WorldTruth] = []
+        self.tasks: list[Task] = []
         self._lock = threading.Lock()
         dec_status = msgspec.msgpack.Decoder(TaskStatus)
         dec_state = msgspec.msgpack.Decoder(RobotState)
         dec_truth = msgspec.msgpack.Decoder(WorldTruth)
+        dec_task = msgspec.msgpack.Decoder(Task)
         self._subs = [
             self.session.declare_subscriber(
                 self.keys.status, lambda s: self._add(self.status, dec_status, s)
@@ -53,6 +62,9 @@ class SwarmRun:
             ),
             self.session.declare_subscriber(
                 self.keys.truth, lambda s: self._add(self.truth, dec_truth, s)
+            ),
+            self.session.declare_subscriber(
+                self.keys.task, lambda s: self._add(self.tasks, dec_task, s)
             ),
         ]
         self._seq = 0
@@ -68,7 +80,7 @@ class SwarmRun:
     def start_world(self) -> None:
         self.procs.start(f"world-{self.run}", "world", *self.common(), "--supervised")
 
-    def start_supervisor(self) -> None:
+    def start_supervisor(self, *extra: str) -> None:
         self.supervisor = self.procs.start(
             f"supervisor-{self.run}",
             "supervisor",
@@ -76,6 +88,7 @@ class SwarmRun:
             "--report",
             str(self.report),
             "--exit-when-done",
+            *extra,
         )
 
     def start_agent(self, key: str) -> None:

@@ -53,6 +53,7 @@ def test_swarm_up_four_robots_carry_the_torus_to_a_waypoint(tmp_path):
             "1",
             "--duration",
             "300",
+            "--no-dashboard",
             "--runs-dir",
             str(tmp_path / "runs"),
             "--report",

@@ -1,0 +1,513 @@
+"""The supervision dashboard: a viser page showing the live swarm, with the supervisor's controls.
+
+It only listens (ground truth, robot states, task, status) and speaks to the supervisor and the
+launcher — never to robots one by one. Everything it draws comes from the bus, so a browser that
+connects late sees the current state, and a missing world or supervisor is reported, not frozen.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+
+import msgspec
+import numpy as np
+import viser
+import zenoh
+
+from swarm import bus
+from swarm.behaviors import Cage, ControllerParams, Mode
+from swarm.messages import (
+    LauncherCommand,
+    RobotState,
+    SupervisorControl,
+    Task,
+    TaskStatus,
+    Trajectory,
+    WorldInfo,
+    WorldTruth,
+    encode,
+)
+from swarm.trajectory import path_points, reference
+
+log = logging.getLogger("dashboard")
+
+MODE_COLOURS = {
+    Mode.APPROACH: (240, 160, 40),  # amber
+    Mode.SURROUND: (40, 120, 240),  # blue
+    Mode.TRANSPORT: (30, 180, 80),  # green
+}
+UNKNOWN_COLOUR = (150, 150, 150)
+STALE_S = 2.0
+
+
+def disc_mesh(radius: float, height: float, sides: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """A flat cylinder (the robot's fender) as vertices and faces."""
+    a = np.linspace(0, 2 * math.pi, sides, endpoint=False)
+    ring = np.c_[radius * np.cos(a), radius * np.sin(a)]
+    verts = np.vstack(
+        [
+            np.c_[ring, np.zeros(sides)],
+            np.c_[ring, np.full(sides, height)],
+            [[0, 0, 0], [0, 0, height]],
+        ]
+    )
+    bottom, top = 2 * sides, 2 * sides + 1
+    faces = []
+    for i in range(sides):
+        j = (i + 1) % sides
+        faces += [
+            [i, j, sides + j],
+            [i, sides + j, sides + i],
+            [bottom, j, i],
+            [top, sides + i, sides + j],
+        ]
+    return verts.astype(np.float32), np.asarray(faces, dtype=np.uint32)
+
+
+def polyline_segments(points: np.ndarray, closed: bool, z: float = 0.01) -> np.ndarray:
+    """(k, 2) points → (k or k−1, 2, 3) line segments for `add_line_segments`."""
+    pts = np.c_[points, np.full(len(points), z)]
+    ends = np.roll(pts, -1, axis=0) if closed else pts[1:]
+    starts = pts if closed else pts[:-1]
+    return np.stack([starts, ends], axis=1).astype(np.float32)
+
+
+def circle_points(centre: np.ndarray, radius: float, k: int = 64) -> np.ndarray:
+    a = np.linspace(0, 2 * math.pi, k, endpoint=False)
+    return centre + radius * np.c_[np.cos(a), np.sin(a)]
+
+
+class Dashboard:
+    """A viser server bound to one run's keys."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: bus.Keys,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        rate_hz: float = 20.0,
+    ) -> None:
+        self.session, self.keys, self.rate = session, keys, rate_hz
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.url = f"http://{host}:{port}"
+        self._lock = threading.Lock()
+        self.truth: WorldTruth | None = None
+        self.truth_at = 0.0
+        self.states: dict[str, tuple[RobotState, float]] = {}
+        self.task: Task | None = None
+        self.status: TaskStatus | None = None
+        self.status_at = 0.0
+        self.info: WorldInfo | None = None
+        self.path: deque[tuple[float, float]] = deque(maxlen=2000)
+        self.errors: deque[tuple[float, float]] = deque(maxlen=2000)
+        self.frames = 0
+        self._seq = int(time.time() * 1000) % 2**31  # later dashboards outrank earlier ones
+        self._inboxes = {
+            "truth": bus.Inbox(WorldTruth, "dashboard"),
+            "state": bus.Inbox(RobotState, "dashboard"),
+            "task": bus.Inbox(Task, "dashboard"),
+            "status": bus.Inbox(TaskStatus, "dashboard"),
+        }
+        self._robots: viser.BatchedMeshHandle | None = None
+        self._robot_count = -1
+        self._build_scene()
+        self._build_gui()
+        self._entities = [
+            session.declare_subscriber(keys.truth, self._on_truth),
+            session.declare_subscriber(keys.all_states, self._on_state),
+            session.declare_subscriber(keys.task, self._on_task),
+            session.declare_subscriber(keys.status, self._on_status),
+        ]
+
+    # --- bus ---------------------------------------------------------------------------------
+
+    def _on_truth(self, sample: zenoh.Sample) -> None:
+        truth = self._inboxes["truth"].decode(str(sample.key_expr), bus.payload_of(sample))
+        if truth is not None:
+            with self._lock:
+                if self.truth is not None and truth.stamp < self.truth.stamp - 1.0:
+                    self.path.clear()  # the world restarted
+                self.truth, self.truth_at = truth, time.monotonic()
+                if (
+                    not self.path
+                    or math.dist(self.path[-1], (truth.object.x, truth.object.y)) > 0.01
+                ):
+                    self.path.append((truth.object.x, truth.object.y))
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        state = self._inboxes["state"].decode(str(sample.key_expr), bus.payload_of(sample))
+        if state is not None:
+            with self._lock:
+                self.states[bus.Keys.robot_of(str(sample.key_expr))] = (state, time.monotonic())
+
+    def _on_task(self, sample: zenoh.Sample) -> None:
+        task = self._inboxes["task"].decode(str(sample.key_expr), bus.payload_of(sample))
+        if task is not None:
+            with self._lock:
+                if self.task is None or task.seq >= self.task.seq or task.stamp < self.task.stamp:
+                    self.task = task
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        status = self._inboxes["status"].decode(str(sample.key_expr), bus.payload_of(sample))
+        if status is not None:
+            with self._lock:
+                self.status, self.status_at = status, time.monotonic()
+                if status.tracking_error is not None:
+                    self.errors.append((status.stamp, status.tracking_error))
+
+    def _fetch(self) -> None:
+        """Ask the world for its description and the supervisor for the task (late start)."""
+        try:
+            for reply in self.session.get(self.keys.world_info, timeout=1.0):
+                if reply.ok is not None:
+                    self.info = msgspec.msgpack.decode(reply.ok.payload.to_bytes(), type=WorldInfo)
+            if self.task is None:
+                for reply in self.session.get(self.keys.task, timeout=1.0):
+                    if reply.ok is not None:
+                        self._on_task(reply.ok)
+        except (zenoh.ZError, msgspec.DecodeError) as exc:
+            log.info("world or supervisor not answering yet: %s", exc)
+
+    # --- outgoing: only to the supervisor and the launcher -----------------------------------
+
+    def send_control(self, flag: str | None = None, trajectory: Trajectory | None = None) -> None:
+        self._seq += 1
+        self.session.put(
+            self.keys.supervisor_control,
+            encode(SupervisorControl(seq=self._seq, flag=flag, trajectory=trajectory)),
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
+        )
+        log.info("sent %s%s", flag or "", f" trajectory={trajectory.kind}" if trajectory else "")
+
+    def send_launcher(self, action: str) -> None:
+        self._seq += 1
+        self.session.put(
+            self.keys.launcher_control, encode(LauncherCommand(seq=self._seq, action=action))
+        )  # type: ignore[arg-type]
+
+    # --- scene -------------------------------------------------------------------------------
+
+    def _build_scene(self) -> None:
+        s = self.server
+        s.scene.set_up_direction("+z")
+        s.scene.configure_environment_map(None)  # the default map washes out the mode colours
+        s.scene.configure_default_lights(enabled=False)
+        s.initial_camera.position = (0.0, -0.01, 6.0)
+        s.initial_camera.look_at = (0.0, 0.0, 0.0)
+        s.initial_camera.up = (0.0, 1.0, 0.0)
+        s.scene.add_grid(
+            "/floor", width=12.0, height=12.0, cell_size=0.5, plane="xy", position=(0.0, 0.0, -0.01)
+        )
+        s.scene.add_light_ambient("/ambient", intensity=1.0)
+        s.scene.add_light_directional("/sun", intensity=1.0, position=(0.0, 0.0, 10.0))
+        self._disc = disc_mesh(0.15, 0.05)
+
+        @s.scene.on_pointer_event(event_type="click")
+        def _(event: viser.ScenePointerEvent) -> None:
+            if not self.click_sets_goal.value:
+                return
+            origin, direction = np.asarray(event.ray_origin), np.asarray(event.ray_direction)
+            if abs(direction[2]) < 1e-6:
+                return
+            t = -origin[2] / direction[2]
+            goal = origin + t * direction
+            self.send_control(
+                trajectory=Trajectory(
+                    kind="waypoint", speed=self.speed.value, goal=(float(goal[0]), float(goal[1]))
+                )
+            )
+
+    def _draw(self) -> None:
+        with self._lock:
+            truth, task, info = self.truth, self.task, self.info
+            states = {k: s for k, (s, at) in self.states.items() if time.monotonic() - at < STALE_S}
+            path = np.array(self.path) if len(self.path) >= 2 else None
+        s = self.server.scene
+        if truth is None:
+            return
+        n = len(truth.robots)
+        pos = np.array([[r.x, r.y, 0.0] for r in truth.robots], dtype=np.float32).reshape(-1, 3)
+        colours = np.array(
+            [
+                MODE_COLOURS.get(Mode(states[r.key].mode), UNKNOWN_COLOUR)
+                if r.key in states
+                else UNKNOWN_COLOUR
+                for r in truth.robots
+            ],
+            dtype=np.uint8,
+        ).reshape(-1, 3)
+        quats = np.array(
+            [[math.cos(r.theta / 2), 0, 0, math.sin(r.theta / 2)] for r in truth.robots],
+            dtype=np.float32,
+        ).reshape(-1, 4)
+        if n != self._robot_count:
+            if self._robots is not None:
+                self._robots.remove()
+                self._robots = None
+            if n:
+                self._robots = s.add_batched_meshes_simple(
+                    "/robots",
+                    *self._disc,
+                    batched_wxyzs=quats,
+                    batched_positions=pos,
+                    batched_colors=colours,
+                    lod="off",
+                    flat_shading=True,
+                )
+            self._robot_count = n
+        elif self._robots is not None:
+            self._robots.batched_positions = pos
+            self._robots.batched_wxyzs = quats
+            self._robots.batched_colors = colours
+        if n:
+            heads = np.stack(
+                [
+                    pos + np.array([0.0, 0.0, 0.06]),
+                    pos
+                    + np.c_[
+                        0.15 * np.cos([r.theta for r in truth.robots]),
+                        0.15 * np.sin([r.theta for r in truth.robots]),
+                        np.full(n, 0.06),
+                    ],
+                ],
+                axis=1,
+            )
+            s.add_line_segments("/headings", heads.astype(np.float32), (20, 20, 20), thickness=0.02)
+        obj = np.array([truth.object.x, truth.object.y])
+        if info is not None:
+            c, sn = math.cos(truth.object.theta), math.sin(truth.object.theta)
+            rot = np.array([[c, -sn], [sn, c]])
+            outline = np.asarray(info.outline) @ rot.T + obj
+            s.add_line_segments(
+                "/object", polyline_segments(outline, True), (200, 40, 40), thickness=0.03
+            )
+            if info.hole:
+                hole = np.asarray(info.hole) @ rot.T + obj
+                s.add_line_segments(
+                    "/object_hole", polyline_segments(hole, True), (200, 40, 40), thickness=0.03
+                )
+        if task is not None:
+            cage = Cage.for_object(
+                task.object.d_min,
+                task.object.d_max,
+                task.object.eps,
+                ControllerParams(),
+                task.object.enclosing_radius,
+            )
+            c_ref, _ = reference(task.trajectory, truth.stamp)
+            centre = c_ref if c_ref is not None else obj
+            s.add_line_segments(
+                "/cage",
+                polyline_segments(circle_points(centre, cage.radius), True),
+                (120, 120, 255),
+                thickness=0.01,
+            )
+            origin = (
+                np.asarray(task.trajectory.origin) if task.trajectory.origin is not None else obj
+            )
+            ref = (
+                path_points(msgspec.structs.replace(task.trajectory, origin=tuple(origin))) + origin
+            )
+            if len(ref) >= 2:
+                s.add_line_segments(
+                    "/reference", polyline_segments(ref, False), (250, 120, 200), thickness=0.015
+                )
+            s.add_icosphere(
+                "/goal",
+                radius=0.06,
+                color=(250, 120, 200),
+                position=(float(ref[-1][0]), float(ref[-1][1]), 0.0),
+            )
+        if path is not None:
+            s.add_line_segments(
+                "/travelled", polyline_segments(path, False), (60, 60, 60), thickness=0.01
+            )
+        if self.show_links.value and states:
+            links = []
+            for st in states.values():
+                for other in (st.i_plus, st.i_minus):
+                    if other in states:
+                        o = states[other]
+                        links.append([[st.x, st.y, 0.08], [o.x, o.y, 0.08]])
+            if links:
+                s.add_line_segments(
+                    "/links", np.asarray(links, dtype=np.float32), (250, 200, 0), thickness=0.01
+                )
+        self.frames += 1
+
+    # --- GUI ---------------------------------------------------------------------------------
+
+    def _build_gui(self) -> None:
+        g = self.server.gui
+        with g.add_folder("Supervision"):
+            self.start_button = g.add_button("Start", color="green", icon=None)
+            self.hold_button = g.add_button("Hold")
+            self.resume_button = g.add_button("Resume")
+            self.estop_button = g.add_button("E-STOP", color="red", hint="abort: every robot stops")
+            self.start_button.on_click(lambda _: self.send_control("start"))
+            self.hold_button.on_click(lambda _: self.send_control("hold"))
+            self.resume_button.on_click(lambda _: self.send_control("resume"))
+            self.estop_button.on_click(lambda _: self.send_control("abort"))
+        with g.add_folder("Trajectory"):
+            self.kind = g.add_dropdown(
+                "Kind", ("waypoint", "linear", "sinusoidal"), initial_value="linear"
+            )
+            self.speed = g.add_slider(
+                "Speed (m/s)", min=0.01, max=0.2, step=0.01, initial_value=0.05
+            )
+            self.length = g.add_slider("Length (m)", min=0.5, max=6.0, step=0.1, initial_value=3.0)
+            self.heading = g.add_slider("Heading (deg)", min=-180, max=180, step=5, initial_value=0)
+            self.amplitude = g.add_slider(
+                "Amplitude (m)", min=0.0, max=1.5, step=0.05, initial_value=0.5
+            )
+            self.click_sets_goal = g.add_checkbox("Click floor sets goal", initial_value=True)
+            apply = g.add_button("Apply trajectory")
+            apply.on_click(lambda _: self.send_control(trajectory=self._trajectory()))
+        with g.add_folder("Robots"):
+            add = g.add_button("Add robot")
+            remove = g.add_button("Remove a robot")
+            add.on_click(lambda _: self.send_launcher("add"))
+            remove.on_click(lambda _: self.send_launcher("remove"))
+            self.show_links = g.add_checkbox("Show i+/i- links", initial_value=True)
+            self.robot_pick = g.add_dropdown("Details of", ("-",), initial_value="-")
+            self.robot_details = g.add_markdown("")
+        with g.add_folder("Status"):
+            self.status_md = g.add_markdown("waiting for the swarm…")
+            self.legend = g.add_markdown(
+                "**Legend** — <span style='color:#f0a028'>● APPROACH</span> · "
+                "<span style='color:#2878f0'>● SURROUND</span> · "
+                "<span style='color:#1eb450'>● TRANSPORT</span> · "
+                "<span style='color:#c82828'>▭ object</span> · "
+                "<span style='color:#7878ff'>○ cage</span> · "
+                "<span style='color:#fa78c8'>— reference</span>"
+            )
+        with g.add_folder("Plots"):
+            self.error_plot = g.add_uplot(
+                data=(np.zeros(1), np.zeros(1)),
+                series=(
+                    viser.uplot.Series(label="t (s)"),
+                    viser.uplot.Series(label="tracking error (m)", stroke="red"),
+                ),
+                scales={"x": viser.uplot.Scale(time=False, auto=True)},
+                title="Tracking error",
+                aspect=2.0,
+            )
+            self.quorum_plot = g.add_uplot(
+                data=(np.arange(1, dtype=float), np.zeros(1)),
+                series=(
+                    viser.uplot.Series(label="robot"),
+                    viser.uplot.Series(label="quorum", stroke="blue"),
+                ),
+                scales={"x": viser.uplot.Scale(time=False, auto=True)},
+                title="Quorum per robot",
+                aspect=2.0,
+            )
+
+    def _trajectory(self) -> Trajectory:
+        kind = self.kind.value
+        heading = math.radians(self.heading.value)
+        if kind == "waypoint":
+            with self._lock:
+                t = self.truth
+            base = (t.object.x, t.object.y) if t is not None else (0.0, 0.0)
+            goal = (
+                base[0] + self.length.value * math.cos(heading),
+                base[1] + self.length.value * math.sin(heading),
+            )
+            return Trajectory(kind="waypoint", speed=self.speed.value, goal=goal)
+        return Trajectory(
+            kind=kind,
+            speed=self.speed.value,
+            length=self.length.value,  # type: ignore[arg-type]
+            heading=heading,
+            amplitude=self.amplitude.value,
+        )
+
+    def _update_panels(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            status, truth = self.status, self.truth
+            world_ok = truth is not None and now - self.truth_at < STALE_S
+            sup_ok = status is not None and now - self.status_at < STALE_S
+            states = {k: s for k, (s, at) in self.states.items() if now - at < STALE_S}
+            errors = list(self.errors)
+        lines = []
+        if not world_ok:
+            lines.append("**WARNING — world server: not responding**")
+        if not sup_ok:
+            lines.append("**WARNING — supervisor: not responding**")
+        if status is not None:
+            modes = ", ".join(f"{k} {v}" for k, v in sorted(status.modes.items())) or "none"
+
+            def fmt(x: float | None, unit: str = "s") -> str:
+                return "–" if x is None else f"{x:.2f} {unit}"
+
+            verdict = {"success": "SUCCESS —", "failure": "FAILURE —", "aborted": "ABORTED —"}.get(
+                status.phase, status.phase
+            )
+            lines += [
+                f"**Phase:** {verdict} {status.reason}",
+                f"**Time:** {status.stamp:.1f} s · **robots alive:** {status.robots_alive}",
+                f"**Modes:** {modes}",
+                f"**First closure:** {fmt(status.t_first_closure)} · "
+                f"**all in TRANSPORT:** {fmt(status.t_all_transport)}",
+                f"**Tracking error:** {fmt(status.tracking_error, 'm')} · "
+                f"**RMSE:** {fmt(status.rmse, 'm')}",
+            ]
+        if truth is not None:
+            lines.append(
+                f"**Overlaps now:** {truth.overlaps} · **contacts:** {truth.object_contacts}"
+            )
+        self.status_md.content = "\n\n".join(lines) or "waiting for the swarm…"
+        keys = tuple(sorted(states)) or ("-",)
+        if tuple(self.robot_pick.options) != keys:
+            self.robot_pick.options = keys
+        pick = self.robot_pick.value
+        if pick in states:
+            st = states[pick]
+            self.robot_details.content = (
+                f"**{pick}** — mode {Mode(st.mode).name}, quorum {st.quorum}, "
+                f"closure {'yes' if st.closure else 'no'}, battery {st.battery:.0%}"
+            )
+        if errors:
+            e = np.array(errors)
+            self.error_plot.data = (e[:, 0], e[:, 1])
+        if states:
+            q = np.array([states[k].quorum for k in sorted(states)], dtype=float)
+            self.quorum_plot.data = (np.arange(len(q), dtype=float), q)
+
+    # --- loop --------------------------------------------------------------------------------
+
+    def run(self, stop: threading.Event) -> None:
+        period = 1.0 / self.rate
+        last_panels = last_fetch = 0.0
+        print(f"dashboard: {self.url}", flush=True)
+        try:
+            while not stop.is_set():
+                t0 = time.monotonic()
+                if (
+                    (self.info is None
+                    and t0 - last_fetch > 2.0)
+                    or (self.task is None and t0 - last_fetch > 2.0)
+                ):
+                    self._fetch()
+                    last_fetch = t0
+                with self.server.atomic():
+                    self._draw()
+                if t0 - last_panels >= 0.5:
+                    self._update_panels()
+                    last_panels = t0
+                stop.wait(max(0.0, period - (time.monotonic() - t0)))
+        finally:
+            for entity in self._entities:
+                try:
+                    entity.undeclare()
+                except Exception as exc:
+                    log.debug("undeclare failed: %s", exc)
+            self.server.stop()

@@ -1,0 +1,128 @@
+"""The dashboard in a real browser (Debian's Chromium driven by Playwright) against a live swarm."""
+
+import io
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm.behaviors import Mode
+from tests.conftest import free_port
+from tests.swarm_run import SwarmRun
+
+pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(240)]
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = [
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-dev-shm-usage",
+    "--disable-background-networking",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+]
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+
+
+@pytest.fixture
+def browser():
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"no browser: {CHROMIUM} is not installed (apt-get install chromium)")
+    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    with playwright.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield b
+        b.close()
+
+
+def amber_pixels(png: bytes) -> int:
+    """Pixels of the APPROACH colour in the scene (left of the control panel)."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    scene = img[:, : int(img.shape[1] * 0.7)]
+    r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
+    return int(np.sum((r > 150) & (r - b > 80) & (g > 70) & (g < r - 30)))
+
+
+def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, browser):
+    run = SwarmRun(
+        procs,
+        router,
+        run_id,
+        tmp_path,
+        object="torus",
+        robots=4,
+        clock="realtime",
+        seed=3,
+        trajectory="linear",
+        duration=600.0,
+    )
+    try:
+        run.start_world()
+        run.start_supervisor("--wait-start")
+        for i in range(4):
+            run.start_agent(f"r{i}")
+        port = free_port() + 1
+        procs.start(
+            "dashboard", "dashboard", "--connect", router, "--run", run_id, "--port", str(port)
+        )
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        for _ in range(50):
+            try:
+                page.goto(f"http://127.0.0.1:{port}")
+                break
+            except Exception:
+                time.sleep(0.2)
+        page.get_by_text("robots alive: 4").wait_for(timeout=30_000)
+        page.wait_for_timeout(1500)
+        shot = page.screenshot()
+        ARTIFACTS.mkdir(exist_ok=True)
+        (ARTIFACTS / "dashboard.png").write_bytes(shot)
+        assert not page.get_by_text("WebGL unavailable").is_visible()
+        assert amber_pixels(shot) > 100, "the robots (APPROACH, amber) are not in the picture"
+        assert run.latest_status().phase == "idle"
+
+        # Start: the supervisor's broadcast, checked on the bus, and the swarm leaves idle.
+        page.get_by_role("button", name="Start").click()
+        run.wait_for(lambda: run.tasks and run.tasks[-1].flag == "start", 10, "start broadcast")
+        run.wait_phase({"approach", "surround"}, 15)
+        run.wait_for(
+            lambda: any(abs(s.vx) + abs(s.vy) > 0.05 for _, s in run.states[-20:]),
+            10,
+            "robots moving",
+        )
+
+        # A trajectory change reaches the supervisor.
+        page.get_by_role("combobox", name="Kind").click()
+        page.get_by_role("option", name="sinusoidal").click()
+        page.get_by_role("button", name="Apply trajectory").click()
+        run.wait_for(
+            lambda: run.tasks and run.tasks[-1].trajectory.kind == "sinusoidal",
+            10,
+            "the new trajectory",
+        )
+
+        # E-STOP: every robot commands zero within a period of the abort reaching it.
+        page.get_by_role("button", name="E-STOP").click()
+        run.wait_for(lambda: run.tasks and run.tasks[-1].flag == "abort", 10, "abort broadcast")
+        seen = time.monotonic()
+        time.sleep(0.6)
+        later = [s for _, s in run.states[-40:]]
+        assert later and all(s.vx == 0.0 and s.vy == 0.0 for s in later)
+        assert all(s.mode == Mode.APPROACH for s in later)
+        assert time.monotonic() - seen < 5
+        (ARTIFACTS / "dashboard-after-estop.png").write_bytes(page.screenshot())
+    finally:
+        run.close()
+
+
+def test_browser_is_available_in_ci():
+    # CI installs chromium (.ci/run); a skip of the test above there would hide a broken install.
+    import os
+
+    if os.environ.get("CI") == "true":
+        assert shutil.which("chromium") or Path(CHROMIUM).exists()
