@@ -374,6 +374,9 @@ class Dashboard:
             remove = g.add_button("Remove a robot")
             add.on_click(lambda _: self.send_launcher("add"))
             remove.on_click(lambda _: self.send_launcher("remove"))
+            self.object_pick = g.add_dropdown("Object", ("torus", "L"), initial_value="torus")
+            use_object = g.add_button("Use this object (before Start)")
+            use_object.on_click(lambda _: self.send_launcher("object", self.object_pick.value))
             self.show_links = g.add_checkbox("Show i+/i- links", initial_value=True)
             self.robot_pick = g.add_dropdown("Details of", ("-",), initial_value="-")
             self.robot_details = g.add_markdown("")
@@ -491,10 +494,8 @@ class Dashboard:
         try:
             while not stop.is_set():
                 t0 = time.monotonic()
-                if (
-                    (self.info is None
-                    and t0 - last_fetch > 2.0)
-                    or (self.task is None and t0 - last_fetch > 2.0)
+                if (self.info is None and t0 - last_fetch > 2.0) or (
+                    self.task is None and t0 - last_fetch > 2.0
                 ):
                     self._fetch()
                     last_fetch = t0

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import msgspec
@@ -79,7 +80,8 @@ def role_args(run: str, endpoint: str, sc_path: Path) -> list[str]:
 
 
 def launch(args: argparse.Namespace, sc: Scenario) -> int:
-    run = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+    # `swarm up` namespaces its run itself unless given --run explicitly.
+    run = args.run if args.run != "demo" else f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
     folder = Path(args.runs_dir) / run
     folder.mkdir(parents=True, exist_ok=True)
     sc_path = folder / "scenario.json"
@@ -156,6 +158,24 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
                 if msg.action == "add":
                     add_agent()
                     print(f"started {agents[-1]}", flush=True)
+                elif msg.action == "object":
+                    phase = status[-1].phase if status else "idle"
+                    if phase != "idle" or not msg.object:
+                        log.warning(
+                            "object change refused: only before the start (phase %s)", phase
+                        )
+                        continue
+                    try:
+                        sc = replace(sc, object=msg.object)
+                        sc.shape()
+                    except ValueError as exc:
+                        log.warning("object change refused: %s", exc)
+                        continue
+                    sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
+                    group.stop(["world", "supervisor"])
+                    group.start("world", ["world", *common, "--supervised"])
+                    group.start("supervisor", sup_args)
+                    print(f"object is now {sc.object}", flush=True)
                 elif running:
                     group.stop([running[-1]])
                     print(f"stopped {running[-1]}", flush=True)

@@ -231,10 +231,12 @@ class WorldInfo(Struct, frozen=True):
 
 
 class LauncherCommand(Struct, frozen=True):
-    """Operator requests to the launcher: start one more robot process, or stop one."""
+    """Operator requests to the launcher: start one more robot process, stop one, or (before the
+    start) put another object on the floor."""
 
     seq: Count
-    action: Literal["add", "remove"]
+    action: Literal["add", "remove", "object"]
+    object: str | None = None  # "torus", "L" or a path, with action "object"
 
 
 class WorldCommand(Struct, frozen=True):

@@ -101,7 +101,8 @@ class Supervisor:
         self.governor = governor
         self._governor_hold = False
         self.task = Task(
-            seq=1,
+            # Wall-clock based, so a restarted supervisor's task outranks the one robots hold.
+            seq=int(time.time() * 1000),
             stamp=0.0,
             object=obj,
             trajectory=trajectory,

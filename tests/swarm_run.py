@@ -78,7 +78,7 @@ class SwarmRun:
         return ["--connect", self.router, "--run", self.run, "--scenario", str(self.scenario)]
 
     def start_world(self) -> None:
-        self.procs.start(f"world-{self.run}", "world", *self.common(), "--supervised")
+        self.world = self.procs.start(f"world-{self.run}", "world", *self.common(), "--supervised")
 
     def start_supervisor(self, *extra: str) -> None:
         self.supervisor = self.procs.start(

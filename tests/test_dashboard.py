@@ -2,6 +2,7 @@
 
 import io
 import shutil
+import signal
 import time
 from pathlib import Path
 
@@ -87,7 +88,7 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
         assert run.latest_status().phase == "idle"
 
         # Start: the supervisor's broadcast, checked on the bus, and the swarm leaves idle.
-        page.get_by_role("button", name="Start").click()
+        page.get_by_role("button", name="Start", exact=True).click()
         run.wait_for(lambda: run.tasks and run.tasks[-1].flag == "start", 10, "start broadcast")
         run.wait_phase({"approach", "surround"}, 15)
         run.wait_for(
@@ -116,6 +117,19 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
         assert all(s.mode == Mode.APPROACH for s in later)
         assert time.monotonic() - seen < 5
         (ARTIFACTS / "dashboard-after-estop.png").write_bytes(page.screenshot())
+
+        # The world server dies: the page says so instead of freezing; it comes back: all clear.
+        run.world.send_signal(signal.SIGKILL)
+        run.world.wait()
+        page.get_by_text("world server: not responding").wait_for(timeout=10_000)
+        run.start_world()
+        page.get_by_text("world server: not responding").wait_for(state="detached", timeout=20_000)
+
+        # A second browser that connects late sees the current state.
+        late = browser.new_page(viewport={"width": 1280, "height": 800})
+        late.goto(f"http://127.0.0.1:{port}")
+        late.get_by_text("robots alive: 4").wait_for(timeout=20_000)
+        late.get_by_text("aborted").first.wait_for(timeout=10_000)
     finally:
         run.close()
 

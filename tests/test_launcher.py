@@ -1,0 +1,116 @@
+"""`swarm up` as an operator uses it: robots added and removed, the object swapped before the
+start, and everything stopped by PID when the task ends."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import msgspec
+import pytest
+import zenoh
+
+from swarm import bus
+from swarm.messages import LauncherCommand, SupervisorControl, WorldInfo, encode
+from tests.conftest import free_port
+
+pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(120)]
+
+
+def alive_robots(session: zenoh.Session, keys: bus.Keys) -> set[str]:
+    return {
+        bus.Keys.robot_of(str(r.ok.key_expr))
+        for r in session.liveliness().get(keys.all_alive, timeout=1.0)
+        if r.ok is not None
+    }
+
+
+def world_object(session: zenoh.Session, keys: bus.Keys) -> str | None:
+    for reply in session.get(keys.world_info, timeout=1.0):
+        if reply.ok is not None:
+            return msgspec.msgpack.decode(reply.ok.payload.to_bytes(), type=WorldInfo).object_name
+    return None
+
+
+def wait_until(predicate, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_operator_adds_removes_robots_and_swaps_the_object(tmp_path):
+    port = free_port()
+    run = "launch" + str(port)
+    up = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "swarm",
+            "up",
+            "--robots",
+            "2",
+            "--clock",
+            "realtime",
+            "--no-dashboard",
+            "--wait-start",
+            "--run",
+            run,
+            "--port",
+            str(port),
+            "--runs-dir",
+            str(tmp_path),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    keys = bus.Keys(run)
+    session = None
+    try:
+        time.sleep(1.0)
+        session = zenoh.open(bus.client_config(f"tcp/127.0.0.1:{port}"))
+        wait_until(lambda: len(alive_robots(session, keys)) == 2, 20, "two robots")
+        session.put(keys.launcher_control, encode(LauncherCommand(seq=1, action="add")))
+        wait_until(lambda: len(alive_robots(session, keys)) == 3, 20, "a third robot")
+        session.put(keys.launcher_control, encode(LauncherCommand(seq=2, action="remove")))
+        wait_until(lambda: len(alive_robots(session, keys)) == 2, 20, "back to two")
+        assert world_object(session, keys) == "torus"
+        session.put(
+            keys.launcher_control, encode(LauncherCommand(seq=3, action="object", object="L"))
+        )
+        wait_until(lambda: world_object(session, keys) == "L", 30, "the L on the floor")
+        time.sleep(2.0)  # the new supervisor is up
+        session.put(keys.supervisor_control, encode(SupervisorControl(seq=1, flag="abort")))
+        out, _ = up.communicate(timeout=40)
+        assert "object is now L" in out
+        assert '"phase": "aborted"' in out
+    finally:
+        if session is not None:
+            bus.close_quietly(session)
+        if up.poll() is None:
+            up.send_signal(signal.SIGINT)
+            up.wait(20)
+    # Nothing left behind: no process on this machine still carries the run's id.
+    assert processes_of(run) == []
+    assert processes_of(f"tcp/127.0.0.1:{port}") == []  # the router and every client
+    logs = {p.stem for p in tmp_path.glob("*/*.log")}
+    assert logs >= {"router", "world", "supervisor", "agent-000", "agent-002"}
+
+
+def processes_of(run: str) -> list[int]:
+    from pathlib import Path
+
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmdline = (proc / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if run.encode() in cmdline:
+            pids.append(int(proc.name))
+    return pids
