@@ -182,6 +182,10 @@ class Keys:
         return f"{self.root}/launcher/control"
 
     @property
+    def launcher_alive(self) -> str:
+        return f"{self.root}/launcher/alive"
+
+    @property
     def world_alive(self) -> str:
         return f"{self.root}/world/alive"
 

@@ -103,6 +103,20 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
     session = None
     try:
         group.start("router", ["router", "--listen", endpoint])
+        session = bus.open_client(endpoint, "up")
+        requests: list[LauncherCommand] = []
+        launcher_inbox = bus.Inbox(LauncherCommand, "up")
+
+        def on_request(sample: zenoh.Sample) -> None:
+            msg = launcher_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+            if msg is not None:
+                requests.append(msg)
+
+        sub = session.declare_subscriber(
+            bus.Keys(run).status, lambda s: status.append(decoder.decode(s.payload.to_bytes()))
+        )
+        req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
+        ready = session.liveliness().declare_token(bus.Keys(run).launcher_alive)
         group.start("world", ["world", *common, "--supervised"])
         dashboard = not args.no_dashboard
         exit_when_done = args.exit_when_done or not dashboard
@@ -135,19 +149,6 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
                 ],
             )
             print(f"dashboard: http://127.0.0.1:{args.dashboard_port}", flush=True)
-        session = bus.open_client(endpoint, "up")
-        requests: list[LauncherCommand] = []
-        launcher_inbox = bus.Inbox(LauncherCommand, "up")
-
-        def on_request(sample: zenoh.Sample) -> None:
-            msg = launcher_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
-            if msg is not None:
-                requests.append(msg)
-
-        sub = session.declare_subscriber(
-            bus.Keys(run).status, lambda s: status.append(decoder.decode(s.payload.to_bytes()))
-        )
-        req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
         announced_end = False
         t0 = time.monotonic()
         last_print = 0.0
@@ -206,8 +207,8 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
                 log.error("wall-clock limit reached; stopping")
                 break
             stop.wait(0.1)
-        sub.undeclare()
-        req_sub.undeclare()
+        for entity in (sub, req_sub, ready):
+            entity.undeclare()
     finally:
         group.stop(["supervisor"], grace=10.0)
         group.stop([n for n in group.procs if n.startswith(("agent", "dashboard"))])

@@ -15,12 +15,19 @@ from swarm.messages import Pose2D, WorldCommand, WorldTruth, encode
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(90)]
 
 
-def latest_truth(session, keys, timeout=5.0) -> WorldTruth:
+def latest_truth(session, keys, timeout=5.0, hal=None) -> WorldTruth:
+    """The newest ground truth. In lockstep pass the `hal`: it answers one more tick (at rest) so
+    the world publishes again after this subscription."""
     dec = msgspec.msgpack.Decoder(WorldTruth)
     got: list[WorldTruth] = []
     sub = session.declare_subscriber(
         keys.truth, lambda s: got.append(dec.decode(s.payload.to_bytes()))
     )
+    if hal is not None:
+        time.sleep(0.1)
+        frame = hal.wait_frame(timeout)
+        assert frame is not None
+        hal.set_velocity(0.0, 0.0)
     deadline = time.monotonic() + timeout
     while not got and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -145,6 +152,18 @@ def place(session, keys, key, x, y, theta, seq=1):
     )
 
 
+def place_and_settle(session, keys, hal, x, y, theta):
+    """Teleport the robot, then idle until its frames report it there (admin is asynchronous)."""
+    place(session, keys, hal.key, x, y, theta)
+    for _ in range(400):
+        frame = hal.wait_frame(5.0)
+        assert frame is not None
+        hal.set_velocity(0.0, 0.0)
+        if math.hypot(frame.odom.x - x, frame.odom.y - y) < 1e-6:
+            return
+    raise AssertionError("the world never placed the robot")
+
+
 def drive(hal, v, w, ticks):
     frames = []
     for _ in range(ticks):
@@ -164,10 +183,9 @@ def test_pushes_a_light_object_and_stalls_against_a_heavy_one(
     hal = SimulatedHAL(session, keys, "pusher")
     try:
         drive(hal, 0.0, 0.0, 2)
-        place(session, keys, "pusher", -0.5, 0.0, 0.0)  # 5 cm from the ring, facing it
-        drive(hal, 0.0, 0.0, 2)
+        place_and_settle(session, keys, hal, -0.5, 0.0, 0.0)  # 5 cm from the ring, facing it
         frames = drive(hal, 0.25, 0.0, 60)  # 3 s
-        truth = latest_truth(session, keys)
+        truth = latest_truth(session, keys, hal=hal)
         robot = truth.robots[0]
         if moves:
             assert truth.object.x > 0.25
@@ -186,7 +204,7 @@ def test_laser_sees_the_wall_and_the_object(procs, router, session, run_id, tmp_
     hal = SimulatedHAL(session, keys, "looker")
     try:
         drive(hal, 0.0, 0.0, 2)
-        place(session, keys, "looker", -1.5, 0.0, 0.0)
+        place_and_settle(session, keys, hal, -1.5, 0.0, 0.0)
         frames = drive(hal, 0.0, 0.0, 6)
         scan = next(f.scan for f in reversed(frames) if f.scan is not None)
         assert len(scan.ranges) == 61
