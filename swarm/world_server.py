@@ -255,7 +255,7 @@ class WorldServer:
         self.session.put(
             self.keys.truth,
             encode(self.world.truth(self.clock, rejected, self.dropped)),
-            congestion_control=zenoh.CongestionControl.DROP,
+            congestion_control=self._congestion,  # lockstep: the supervisor must see every tick
         )
 
     # --- loops --------------------------------------------------------------------------------
