@@ -42,14 +42,20 @@ def free_port() -> int:
 
 
 class ProcessGroup:
-    """Processes started here, stopped here: SIGTERM, then SIGKILL after a grace period."""
+    """Processes started here, stopped here by PID: SIGTERM, then SIGKILL after a grace period.
+
+    `procs` maps a name to its newest process; a name started again (a restart) keeps the older
+    process on the books too, so `stop` never leaves one behind.
+    """
 
     def __init__(self, folder: Path) -> None:
         self.folder = folder
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.started: list[tuple[str, subprocess.Popen[bytes]]] = []
 
     def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
-        out = open(self.folder / f"{name}.log", "wb")
+        """Run `python -m swarm ARGV`, its output appended to FOLDER/NAME.log."""
+        out = open(self.folder / f"{name}.log", "ab")
         proc = subprocess.Popen(
             [sys.executable, "-m", "swarm", *argv],
             stdout=out,
@@ -58,11 +64,15 @@ class ProcessGroup:
         )
         out.close()
         self.procs[name] = proc
+        self.started.append((name, proc))
         return proc
 
+    def log(self, name: str) -> str:
+        return (self.folder / f"{name}.log").read_text(errors="replace")
+
     def stop(self, names: list[str] | None = None, grace: float = 5.0) -> None:
-        targets = [(n, p) for n, p in self.procs.items() if names is None or n in names]
-        for _, p in targets:
+        targets = [(n, p) for n, p in self.started if names is None or n in names]
+        for _, p in reversed(targets):
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + grace

@@ -1,5 +1,3 @@
-import os
-import socket
 import time
 import uuid
 
@@ -7,18 +5,8 @@ import pytest
 import zenoh
 
 from swarm import bus
+from swarm.launcher import free_port
 from tests.procs import Procs
-
-
-def free_port() -> int:
-    for port in range(20000 + (os.getpid() * 7) % 9000, 32000):
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free port")
 
 
 @pytest.fixture

@@ -83,7 +83,7 @@ def test_garbage_on_every_key_is_dropped_and_counted(procs, router, session, run
         assert sum(truth.rejected.values()) >= 8
         assert any("invalid" in k for k in truth.rejected)
         assert all(math.isfinite(r.v) for r in truth.robots)
-        assert procs.procs[-1].poll() is None  # the world is still running
+        assert procs.last.poll() is None  # the world is still running
     finally:
         hal.close()
 
@@ -273,7 +273,7 @@ def test_world_waits_for_a_router_that_is_not_there_yet(procs, run_id):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     start_world(procs, endpoint, run_id, "--clock", "realtime")
     time.sleep(3.0)
-    assert procs.procs[-1].poll() is None
+    assert procs.last.poll() is None
     assert "waiting for one" in procs.log("world")
     procs.start("router", "router", "--listen", endpoint)
     import zenoh
