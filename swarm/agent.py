@@ -66,6 +66,8 @@ class Agent:
             session.declare_subscriber(keys.all_states, self._on_state),
             session.declare_subscriber(keys.task, self._on_task),
             session.liveliness().declare_subscriber(keys.all_alive, self._on_alive),
+            # Robots keep the task in force: a late robot or a restarted supervisor can ask them.
+            session.declare_queryable(keys.task, self._on_task_query, complete=False),
         ]
         self._fetch_task()
 
@@ -123,8 +125,14 @@ class Agent:
                 del self._tasks[old]
             self._cond.notify_all()
 
+    def _on_task_query(self, query: zenoh.Query) -> None:
+        with self._cond:
+            task = self.task
+        if task is not None:
+            query.reply(self.keys.task, encode(task))
+
     def _fetch_task(self) -> None:
-        """A late joiner asks the supervisor's queryable for the current task."""
+        """A late joiner asks for the current task (the supervisor and every robot answer)."""
         try:
             for reply in self.session.get(self.keys.task, timeout=2.0):
                 if reply.ok is not None:

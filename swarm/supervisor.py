@@ -418,11 +418,42 @@ class Supervisor:
 
     # --- loop --------------------------------------------------------------------------------
 
+    def resume_task_in_force(self, timeout: float = 1.0) -> bool:
+        """A restarted supervisor picks up the task the robots hold instead of restarting it."""
+        held: Task | None = None
+        decoder = msgspec.msgpack.Decoder(Task)
+        try:
+            for reply in self.session.get(self.keys.task, timeout=timeout):
+                if reply.ok is None:
+                    continue
+                try:
+                    task = decoder.decode(reply.ok.payload.to_bytes())
+                except msgspec.DecodeError as exc:
+                    log.warning("ignored a malformed task in a robot's reply: %s", exc)
+                    continue
+                if held is None or task.seq > held.seq:
+                    held = task
+        except zenoh.ZError as exc:
+            log.info("no robot answered for the task in force: %s", exc)
+        if held is None or held.flag == "abort":
+            return False
+        self.task = held
+        self.phase = "approach" if held.flag != "idle" else "idle"
+        self._governor_hold = held.trajectory.held_since is not None and held.flag != "hold"
+        log.info(
+            "resuming the task in force (seq %d, flag %s, trajectory anchored %s)",
+            held.seq,
+            held.flag,
+            held.trajectory.origin is not None,
+        )
+        return True
+
     def run(
         self, stop: threading.Event, linger: float = 0.0, on_done: Callable[[], None] | None = None
     ) -> None:
         """Serve until `stop`, or until `linger` seconds after the task ended (`on_done` is
         called once, when it ends)."""
+        self.resume_task_in_force()  # before our own queryable exists, so only robots answer
         entities = [
             self.session.declare_queryable(self.keys.task, self._on_task_query),
             self.session.declare_subscriber(self.keys.truth, self._on_truth),

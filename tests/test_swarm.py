@@ -2,6 +2,7 @@
 
 import json
 import math
+import signal
 import subprocess
 import sys
 import time
@@ -172,3 +173,37 @@ def test_malformed_task_is_rejected_and_the_swarm_keeps_its_task(swarm, procs):
     data = run.wait_report(280)
     assert data["success"], data
     assert "dropped Task" in procs.log("agent-r00")
+
+
+def test_a_restarted_supervisor_picks_up_the_task_in_force(swarm):
+    run = swarm(
+        object="torus",
+        robots=4,
+        clock="realtime",
+        seed=4,
+        trajectory="linear",
+        length=3.0,
+        duration=600.0,
+    )
+    run.start(4)
+    run.wait_for(
+        lambda: run.tasks and run.tasks[-1].trajectory.origin is not None,
+        150,
+        "transport to begin (the trajectory anchored)",
+    )
+    anchored = run.tasks[-1].trajectory
+    run.supervisor.send_signal(signal.SIGKILL)
+    run.supervisor.wait()
+    # Without a supervisor the robots keep their task: no new orders, no stop.
+    time.sleep(2.0)
+    recent = [s for _, s in run.states[-20:]]
+    assert any(abs(s.vx) + abs(s.vy) > 0.02 for s in recent)
+    run.start_supervisor()
+    count = len(run.tasks)
+    run.wait_for(lambda: len(run.tasks) > count, 10, "the new supervisor's broadcast")
+    resumed = run.tasks[-1].trajectory
+    assert (resumed.origin, resumed.t0, resumed.kind) == (
+        anchored.origin,
+        anchored.t0,
+        anchored.kind,
+    )
