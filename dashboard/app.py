@@ -131,7 +131,8 @@ class Dashboard:
         if truth is not None:
             with self._lock:
                 if self.truth is not None and truth.stamp < self.truth.stamp - 1.0:
-                    self.path.clear()  # the world restarted
+                    self.path.clear()  # the world restarted, maybe with another object
+                    self.info = None
                 self.truth, self.truth_at = truth, time.monotonic()
                 if (
                     not self.path
@@ -494,9 +495,7 @@ class Dashboard:
         try:
             while not stop.is_set():
                 t0 = time.monotonic()
-                if (self.info is None and t0 - last_fetch > 2.0) or (
-                    self.task is None and t0 - last_fetch > 2.0
-                ):
+                if (self.info is None or self.task is None) and t0 - last_fetch > 2.0:
                     self._fetch()
                     last_fetch = t0
                 with self.server.atomic():
