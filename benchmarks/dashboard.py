@@ -11,15 +11,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import signal
-import subprocess
-import sys
+import tempfile
 import time
 from pathlib import Path
 
 import zenoh
 
 from swarm import bus
+from swarm.launcher import ProcessGroup, free_port
 from swarm.messages import Pose2D, RobotState, RobotTruth, WorldTruth, encode
 
 
@@ -81,24 +80,16 @@ def main() -> None:
     parser.add_argument("--robots", type=int, default=20)
     parser.add_argument("--seconds", type=float, default=10.0)
     args = parser.parse_args()
-    from tests.conftest import free_port
-
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     port = free_port() + 7
     run = "benchdash"
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-m", "swarm", "router", "--listen", endpoint],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    ]
+    folder = tempfile.TemporaryDirectory()
+    group = ProcessGroup(Path(folder.name))
+    group.start("router", ["router", "--listen", endpoint])
     time.sleep(0.3)
-    dash = subprocess.Popen(
+    dash = group.start(
+        "dashboard",
         [
-            sys.executable,
-            "-m",
-            "swarm",
             "dashboard",
             "--connect",
             endpoint,
@@ -109,10 +100,7 @@ def main() -> None:
             "--log-level",
             "WARNING",
         ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
     )
-    procs.append(dash)
     session = zenoh.open(bus.client_config(endpoint))
     keys = bus.Keys(run)
     t0 = time.monotonic()
@@ -150,13 +138,8 @@ def main() -> None:
                 b.close()
     finally:
         bus.close_quietly(session)
-        for p in reversed(procs):
-            p.send_signal(signal.SIGTERM)
-        for p in reversed(procs):
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        group.stop()
+        folder.cleanup()
     print(f"| dashboard, {args.robots} robots at 20 Hz | CPU (fraction of one core) |")
     print("|---|---:|")
     for name, cpu in rows:

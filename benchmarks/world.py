@@ -10,16 +10,17 @@ once (`python -m benchmarks.world responder`), and counts ticks per second. Prin
 from __future__ import annotations
 
 import argparse
-import signal
-import subprocess
 import sys
+import tempfile
 import threading
 import time
+from pathlib import Path
 
 import msgspec
 import zenoh
 
 from swarm import bus
+from swarm.launcher import ProcessGroup, free_port
 from swarm.messages import Pose2D, WorldTruth
 from swarm.shapes import torus
 from swarm.world import World, WorldConfig, spawn_poses
@@ -67,25 +68,15 @@ def responder(endpoint: str, run: str, key: str) -> int:
 
 
 def lockstep_rate(n: int, seconds: float) -> float:
-    from tests.conftest import free_port  # the same free-port rule as the tests
-
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run = f"bench{n}"
-    py = sys.executable
-    procs = [
-        subprocess.Popen(
-            [py, "-m", "swarm", "router", "--listen", endpoint],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    ]
-    time.sleep(0.3)
-    procs.append(
-        subprocess.Popen(
+    with tempfile.TemporaryDirectory() as folder:
+        group = ProcessGroup(Path(folder))
+        group.start("router", ["router", "--listen", endpoint])
+        time.sleep(0.3)
+        group.start(
+            "world",
             [
-                py,
-                "-m",
-                "swarm",
                 "world",
                 "--connect",
                 endpoint,
@@ -98,45 +89,32 @@ def lockstep_rate(n: int, seconds: float) -> float:
                 "--log-level",
                 "WARNING",
             ],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
         )
-    )
-    for i in range(n):
-        procs.append(
-            subprocess.Popen(
-                [py, "-m", "benchmarks.world", "responder", endpoint, run, f"r{i:03d}"],
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
+        for i in range(n):
+            group.start(
+                f"hal-{i}", ["responder", endpoint, run, f"r{i:03d}"], module="benchmarks.world"
             )
+        session = zenoh.open(bus.client_config(endpoint))
+        dec = msgspec.msgpack.Decoder(WorldTruth)
+        ticks: list[tuple[float, int]] = []
+        sub = session.declare_subscriber(
+            bus.Keys(run).truth,
+            lambda s: ticks.append((time.monotonic(), dec.decode(s.payload.to_bytes()).tick)),
         )
-    session = zenoh.open(bus.client_config(endpoint))
-    dec = msgspec.msgpack.Decoder(WorldTruth)
-    ticks: list[tuple[float, int]] = []
-    sub = session.declare_subscriber(
-        bus.Keys(run).truth,
-        lambda s: ticks.append((time.monotonic(), dec.decode(s.payload.to_bytes()).tick)),
-    )
-    try:
-        deadline = time.monotonic() + 30
-        while (not ticks or ticks[-1][1] < 20) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        start = len(ticks)
-        time.sleep(seconds)
-        window = ticks[start:]
-        if len(window) < 2:
-            return 0.0
-        return (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
-    finally:
-        sub.undeclare()
-        bus.close_quietly(session)
-        for p in reversed(procs):
-            p.send_signal(signal.SIGTERM)
-        for p in reversed(procs):
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        try:
+            deadline = time.monotonic() + 30
+            while (not ticks or ticks[-1][1] < 20) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            start = len(ticks)
+            time.sleep(seconds)
+            window = ticks[start:]
+            if len(window) < 2:
+                return 0.0
+            return (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
+        finally:
+            sub.undeclare()
+            bus.close_quietly(session)
+            group.stop()
 
 
 def main() -> None:

@@ -53,11 +53,11 @@ class ProcessGroup:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.started: list[tuple[str, subprocess.Popen[bytes]]] = []
 
-    def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
-        """Run `python -m swarm ARGV`, its output appended to FOLDER/NAME.log."""
+    def start(self, name: str, argv: list[str], module: str = "swarm") -> subprocess.Popen[bytes]:
+        """Run `python -m MODULE ARGV`, its output appended to FOLDER/NAME.log."""
         out = open(self.folder / f"{name}.log", "ab")
         proc = subprocess.Popen(
-            [sys.executable, "-m", "swarm", *argv],
+            [sys.executable, "-m", module, *argv],
             stdout=out,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
