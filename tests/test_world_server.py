@@ -328,3 +328,25 @@ def test_hal_drops_malformed_sensor_frames(procs, router, session, run_id):
         assert sum(hal.inbox.rejected.values()) == 2
     finally:
         hal.close()
+
+
+def test_two_runs_on_one_router_never_cross(procs, router, session, run_id):
+    a, b = run_id + "a", run_id + "b"
+    start_world(procs, router, a, "--clock", "realtime")
+    start_world(procs, router, b, "--clock", "realtime")
+    hal_a = SimulatedHAL(session, bus.Keys(a), "same")  # the same robot key in both runs
+    hal_b = SimulatedHAL(session, bus.Keys(b), "same")
+    try:
+        assert hal_a.wait_frame(5.0) is not None and hal_b.wait_frame(5.0) is not None
+        place(session, bus.Keys(a), "same", 1.0, 1.0, 0.0)
+        place(session, bus.Keys(b), "same", -1.0, -1.0, 0.0)
+        time.sleep(0.5)
+        ra = latest_truth(session, bus.Keys(a)).robots
+        rb = latest_truth(session, bus.Keys(b)).robots
+        assert len(ra) == len(rb) == 1
+        assert (round(ra[0].x), round(rb[0].x)) == (1, -1)
+        fa, fb = hal_a.wait_frame(2.0), hal_b.wait_frame(2.0)
+        assert abs(fa.odom.x - 1.0) < 1e-6 and abs(fb.odom.x + 1.0) < 1e-6
+    finally:
+        hal_a.close()
+        hal_b.close()
