@@ -392,26 +392,19 @@ class Dashboard:
                 "<span style='color:#fa78c8'>— reference</span>"
             )
         with g.add_folder("Plots"):
-            self.error_plot = g.add_uplot(
-                data=(np.zeros(1), np.zeros(1)),
-                series=(
-                    viser.uplot.Series(label="t (s)"),
-                    viser.uplot.Series(label="tracking error (m)", stroke="red"),
-                ),
-                scales={"x": viser.uplot.Scale(time=False, auto=True)},
-                title="Tracking error",
-                aspect=2.0,
+            self.error_plot = self._line_plot(
+                "Tracking error", "t (s)", "tracking error (m)", "red"
             )
-            self.quorum_plot = g.add_uplot(
-                data=(np.arange(1, dtype=float), np.zeros(1)),
-                series=(
-                    viser.uplot.Series(label="robot"),
-                    viser.uplot.Series(label="quorum", stroke="blue"),
-                ),
-                scales={"x": viser.uplot.Scale(time=False, auto=True)},
-                title="Quorum per robot",
-                aspect=2.0,
-            )
+            self.quorum_plot = self._line_plot("Quorum per robot", "robot", "quorum", "blue")
+
+    def _line_plot(self, title: str, x: str, y: str, stroke: str) -> viser.GuiUplotHandle:
+        return self.server.gui.add_uplot(
+            data=(np.zeros(1), np.zeros(1)),
+            series=(viser.uplot.Series(label=x), viser.uplot.Series(label=y, stroke=stroke)),
+            scales={"x": viser.uplot.Scale(time=False, auto=True)},
+            title=title,
+            aspect=2.0,
+        )
 
     def _trajectory(self) -> Trajectory:
         kind = self.kind.value

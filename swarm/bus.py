@@ -7,12 +7,14 @@ within the swarm's tolerance. Every key lives under `swarm/<run>/`, so concurren
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import signal
 import threading
 import time
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
@@ -68,6 +70,19 @@ def open_client(connect: str, role: str, wait_for_router: bool = True) -> zenoh.
         return zenoh.open(client_config(connect, wait_for_router))
     finally:
         done.set()
+
+
+@contextlib.contextmanager
+def role_session(connect: str, role: str) -> Iterator[tuple[zenoh.Session, threading.Event]]:
+    """A process role's life: SIGINT/SIGTERM set the returned event, the client session is opened
+    (waiting for a router) and always closed on the way out (the exit-hang trap)."""
+    stop = threading.Event()
+    install_stop_handlers(stop)
+    session = open_client(connect, role)
+    try:
+        yield session, stop
+    finally:
+        close_quietly(session)
 
 
 def run_router(listen: str, connect: list[str] | None = None) -> int:

@@ -7,7 +7,6 @@ import json
 import logging
 import math
 import sys
-import threading
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -96,10 +95,7 @@ def _world(args: argparse.Namespace) -> int:
         sc.seed,
         params.element_radius,
     )
-    stop = threading.Event()
-    bus.install_stop_handlers(stop)
-    session = bus.open_client(args.connect, "world")
-    try:
+    with bus.role_session(args.connect, "world") as (session, stop):
         server = WorldServer(
             session,
             bus.Keys(args.run),
@@ -119,8 +115,6 @@ def _world(args: argparse.Namespace) -> int:
             sc.seed,
         )
         server.run(stop)
-    finally:
-        bus.close_quietly(session)
     return 0
 
 
@@ -131,10 +125,7 @@ def _agent(args: argparse.Namespace) -> int:
     key = args.key or uuid.uuid4().hex[:10]
     configure("agent", key, args.log_level)
     params = (Scenario(**{}) if not args.scenario else _scenario(args)).params()
-    stop = threading.Event()
-    bus.install_stop_handlers(stop)
-    session = bus.open_client(args.connect, f"agent {key}")
-    try:
+    with bus.role_session(args.connect, f"agent {key}") as (session, stop):
         if args.hal == "simulated":
             from swarm.hal.simulated import SimulatedHAL
 
@@ -147,21 +138,16 @@ def _agent(args: argparse.Namespace) -> int:
             agent.run(stop)
         finally:
             agent.close()
-    finally:
-        bus.close_quietly(session)
     return 0
 
 
 def _supervisor(args: argparse.Namespace) -> int:
-    from swarm.supervisor import Supervisor, build_task_parts, write_report
+    from swarm.supervisor import Supervisor, build_task_parts, governor_for, write_report
 
     configure("supervisor", level=args.log_level)
     sc = _scenario(args)
     obj, traj, cage = build_task_parts(sc)
-    stop = threading.Event()
-    bus.install_stop_handlers(stop)
-    session = bus.open_client(args.connect, "supervisor")
-    try:
+    with bus.role_session(args.connect, "supervisor") as (session, stop):
         sup = Supervisor(
             session,
             bus.Keys(args.run),
@@ -172,6 +158,7 @@ def _supervisor(args: argparse.Namespace) -> int:
             duration=sc.duration,
             global_closure=sc.global_closure,
             autostart=not args.wait_start,
+            governor=governor_for(sc),
         )
 
         def report() -> None:
@@ -180,8 +167,6 @@ def _supervisor(args: argparse.Namespace) -> int:
 
         sup.run(stop, linger=1.0 if args.exit_when_done else float("inf"), on_done=report)
         report()
-    finally:
-        bus.close_quietly(session)
     return 0
 
 
@@ -189,13 +174,8 @@ def _dashboard(args: argparse.Namespace) -> int:
     from dashboard.app import Dashboard
 
     configure("dashboard", level=args.log_level)
-    stop = threading.Event()
-    bus.install_stop_handlers(stop)
-    session = bus.open_client(args.connect, "dashboard")
-    try:
+    with bus.role_session(args.connect, "dashboard") as (session, stop):
         Dashboard(session, bus.Keys(args.run), host=args.host, port=args.port).run(stop)
-    finally:
-        bus.close_quietly(session)
     return 0
 
 

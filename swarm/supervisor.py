@@ -40,6 +40,7 @@ from swarm.trajectory import crosstrack_distance, final_point, reference
 log = logging.getLogger("swarm.supervisor")
 
 SUCCESS_HOLD_S = 2.0
+DEFAULT_GOVERNOR = (0.6, 0.4, 10.0)  # hold above 0.6 r_cage, resume below 0.4 r_cage or after 10 s
 
 
 @dataclass
@@ -88,7 +89,7 @@ class Supervisor:
         duration: float = 600.0,
         global_closure: bool = False,
         autostart: bool = True,
-        governor: tuple[float, float, float] | None = (0.6, 0.4, 10.0),
+        governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,
     ) -> None:
         self.session, self.keys = session, keys
         self.cage, self.offset, self.duration = cage, offset, duration
@@ -504,6 +505,11 @@ class Supervisor:
                     entity.undeclare()
                 except Exception as exc:
                     log.debug("undeclare failed: %s", exc)
+
+
+def governor_for(sc: Any) -> tuple[float, float, float] | None:
+    """The reference governor a scenario asks for (its `reference_governor` switch)."""
+    return DEFAULT_GOVERNOR if sc.reference_governor else None
 
 
 def build_task_parts(sc: Any) -> tuple[ObjectSpec, Trajectory, Cage]:

@@ -55,3 +55,10 @@ def test_scenario_defaults_are_the_papers_setup():
     sc = Scenario()
     assert (sc.object, sc.eps, sc.spawn_inner, sc.spawn_outer) == ("torus", 0.08, 1.0, 3.0)
     assert sc.tracker_sigma_xy == 0.025 and sc.tracker_sigma_theta_deg == 5.0
+
+
+def test_reference_governor_switch_reaches_the_supervisor():
+    from swarm.supervisor import DEFAULT_GOVERNOR, governor_for
+
+    assert governor_for(Scenario()) == DEFAULT_GOVERNOR
+    assert governor_for(Scenario(reference_governor=False)) is None
