@@ -2,6 +2,9 @@
 
 The loop is Fig. 3: sense (HAL frame, neighbours' published states, the broadcast task) → decide
 (mode rules, quorum, closure, eq 14) → act (v, ω to the HAL) → tell (publish own state).
+
+`AgentCore` is that loop without I/O; `Agent` feeds it from Zenoh and a HAL, and the in-process
+runner (`swarm/inprocess.py`) feeds the very same core directly.
 """
 
 from __future__ import annotations
@@ -16,7 +19,14 @@ import numpy as np
 import zenoh
 
 from swarm import bus
-from swarm.behaviors import Cage, CagingController, ControllerParams, Mode, NeighbourStates
+from swarm.behaviors import (
+    Cage,
+    CagingController,
+    ControllerParams,
+    Decision,
+    Mode,
+    NeighbourStates,
+)
 from swarm.hal.base import RobotHAL
 from swarm.messages import RobotState, SensorFrame, Task, encode
 from swarm.trajectory import reference
@@ -25,6 +35,7 @@ log = logging.getLogger("swarm.agent")
 
 STALE_PERIODS = 3  # trap 6: drop neighbours silent for longer than this many control periods
 LOCKSTEP_WAIT_S = 2.0
+TASKS_KEPT = 16
 
 
 @dataclass
@@ -34,8 +45,158 @@ class _Heard:
     previous: RobotState | None = None  # lockstep may need the state one tick older
 
 
+class AgentCore:
+    """Fig. 3 for one robot, without I/O: tasks and neighbour states in, state and (v, ω) out.
+
+    Not thread-safe: `Agent` serialises the calls.
+    """
+
+    def __init__(self, key: str, params: ControllerParams | None = None) -> None:
+        self.key = key
+        self.params = params or ControllerParams()
+        self.controller = CagingController(self.params)
+        self.task: Task | None = None
+        self.cage: Cage | None = None
+        self._tasks: dict[int, tuple[Task, Cage]] = {}  # recent tasks by seq (lockstep picks one)
+        self.heard: dict[str, _Heard] = {}
+        self._seq = 0
+        self._last_flag = "idle"
+
+    # --- inputs ------------------------------------------------------------------------------
+
+    def accept_task(self, task: Task) -> str | None:
+        """Take a broadcast task; returns why it was rejected, or None (also for a repeat)."""
+        if task.object.d_max < task.object.d_min:
+            return "d_max < d_min"
+        if self.task is not None and task.seq <= self.task.seq:
+            return None  # an older or repeated broadcast
+        try:
+            cage = Cage.for_object(
+                task.object.d_min,
+                task.object.d_max,
+                task.object.eps,
+                self.params,
+                task.object.enclosing_radius,
+            )
+        except ValueError as exc:
+            return str(exc)
+        self.task, self.cage = task, cage
+        self._tasks[task.seq] = (task, cage)
+        for old in sorted(self._tasks)[:-TASKS_KEPT]:
+            del self._tasks[old]
+        return None
+
+    def task_for(self, task_seq: int) -> tuple[Task | None, Cage | None]:
+        """The newest task not newer than `task_seq` (0: the newest there is)."""
+        if task_seq == 0:
+            return self.task, self.cage
+        usable = [seq for seq in self._tasks if seq <= task_seq]
+        if not usable:
+            return self.task, self.cage
+        return self._tasks[max(usable)]
+
+    def hear(self, robot: str, state: RobotState, received: float) -> str | None:
+        """A neighbour's published state; returns why it is stale, or None."""
+        if robot == self.key:
+            return "own state"
+        prev = self.heard.get(robot)
+        if prev is not None and state.seq <= prev.state.seq:
+            return f"seq {state.seq} <= {prev.state.seq}"
+        self.heard[robot] = _Heard(state, received, prev.state if prev else None)
+        return None
+
+    def forget(self, robot: str) -> None:
+        """A neighbour's liveliness token went away."""
+        self.heard.pop(robot, None)
+
+    def missing(self, frame: SensorFrame) -> list[str]:
+        """Lockstep: robots the frame expects whose state for the previous tick is not in."""
+        want = frame.tick - 1
+        return [k for k in frame.expect if k not in self.heard or self.heard[k].state.tick < want]
+
+    # --- Fig. 3 ------------------------------------------------------------------------------
+
+    def step(
+        self, frame: SensorFrame, task: Task | None, cage: Cage | None
+    ) -> tuple[RobotState, tuple[float, float] | None]:
+        """One control period: this robot's state to publish and (v, ω), or None to stop."""
+        p = self.params
+        theta = frame.pose.theta
+        q = np.array(
+            [frame.pose.x + p.offset * math.cos(theta), frame.pose.y + p.offset * math.sin(theta)]
+        )
+        if task is None or cage is None or frame.object is None or task.flag in ("idle", "abort"):
+            if task is not None and task.flag != self._last_flag and task.flag == "abort":
+                log.info("abort: motors stopped")
+            if task is not None and task.flag == "abort":
+                self.controller.reset()
+            self._last_flag = task.flag if task is not None else "idle"
+            return self._state(frame, q, theta, None), None
+        self._last_flag = task.flag
+        neighbours = self.neighbours(frame, q)
+        c_ref, c_dot = reference(task.trajectory, frame.stamp)
+        try:
+            decision = self.controller.step(
+                q,
+                theta,
+                np.array([frame.object.x, frame.object.y]),
+                cage,
+                neighbours,
+                reference=c_ref,
+                reference_velocity=c_dot,
+                global_closure=task.global_closure,
+            )
+        except ValueError as exc:
+            log.error("controller rejected its input (%s); motors stopped this period", exc)
+            return self._state(frame, q, theta, None), None
+        return self._state(frame, q, theta, decision), (decision.v, decision.w)
+
+    def neighbours(self, frame: SensorFrame, q: np.ndarray) -> NeighbourStates:
+        """Fresh neighbours' last states, in range, sorted by position (order-independent sums)."""
+        oldest = frame.stamp - STALE_PERIODS * frame.dt - 1e-9
+        rows = []
+        for robot, heard in list(self.heard.items()):
+            s = heard.state
+            if frame.lockstep and s.tick >= frame.tick:
+                # Already from this tick: not every robot would have seen it yet.
+                if heard.previous is None or heard.previous.tick >= frame.tick:
+                    continue
+                s = heard.previous
+            if s.stamp < oldest:
+                if s.stamp < oldest - 10.0:
+                    del self.heard[robot]
+                continue
+            if math.hypot(s.x - q[0], s.y - q[1]) > self.params.sensing_radius:
+                continue
+            rows.append((robot, s.x, s.y, s.mode, s.quorum))
+        rows.sort(key=lambda r: (r[1], r[2], r[0]))
+        return NeighbourStates.from_rows(rows)
+
+    def _state(
+        self, frame: SensorFrame, q: np.ndarray, theta: float, decision: Decision | None
+    ) -> RobotState:
+        self._seq += 1
+        vx, vy = (float(decision.u[0]), float(decision.u[1])) if decision else (0.0, 0.0)
+        return RobotState(
+            seq=self._seq,
+            tick=frame.tick,
+            stamp=frame.stamp,
+            x=float(q[0]),
+            y=float(q[1]),
+            theta=theta,
+            vx=vx,
+            vy=vy,
+            mode=int(decision.mode) if decision else int(Mode.APPROACH),
+            quorum=int(decision.quorum) if decision else 0,
+            closure=bool(decision.closure) if decision else False,
+            battery=frame.power.charge,
+            i_plus=decision.i_plus if decision else None,
+            i_minus=decision.i_minus if decision else None,
+        )
+
+
 class Agent:
-    """The agent: neighbours from the bus, the task from the supervisor, motion through the HAL."""
+    """The agent process: `AgentCore` fed from the bus and the HAL."""
 
     def __init__(
         self,
@@ -46,17 +207,11 @@ class Agent:
     ) -> None:
         self.session, self.keys, self.hal = session, keys, hal
         self.key = hal.key
-        self.params = params or ControllerParams()
-        self.controller = CagingController(self.params)
+        self.core = AgentCore(hal.key, params)
+        self.params = self.core.params
         self.state_inbox = bus.Inbox(RobotState, f"agent {self.key}")
         self.task_inbox = bus.Inbox(Task, f"agent {self.key}")
-        self.task: Task | None = None
-        self._tasks: dict[int, tuple[Task, Cage]] = {}  # recent tasks by seq (lockstep picks one)
-        self.heard: dict[str, _Heard] = {}
-        self.cage: Cage | None = None
         self._cond = threading.Condition()
-        self._seq = 0
-        self._last_flag = "idle"
         self._state_pub = session.declare_publisher(
             keys.state(self.key),
             congestion_control=zenoh.CongestionControl.BLOCK,
@@ -71,6 +226,10 @@ class Agent:
         ]
         self._fetch_task()
 
+    @property
+    def task(self) -> Task | None:
+        return self.core.task
+
     # --- bus callbacks -----------------------------------------------------------------------
 
     def _on_state(self, sample: zenoh.Sample) -> None:
@@ -82,18 +241,16 @@ class Agent:
         if state is None:
             return
         with self._cond:
-            prev = self.heard.get(robot)
-            if prev is not None and state.seq <= prev.state.seq:
-                self.state_inbox.reject(key_expr, "stale", f"seq {state.seq} <= {prev.state.seq}")
+            why = self.core.hear(robot, state, time.monotonic())
+            if why is not None:
+                self.state_inbox.reject(key_expr, "stale", why)
                 return
-            self.heard[robot] = _Heard(state, time.monotonic(), prev.state if prev else None)
             self._cond.notify_all()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.DELETE:
-            robot = bus.Keys.robot_of(str(sample.key_expr))
             with self._cond:
-                self.heard.pop(robot, None)
+                self.core.forget(bus.Keys.robot_of(str(sample.key_expr)))
 
     def _on_task(self, sample: zenoh.Sample) -> None:
         self._accept_task(str(sample.key_expr), bus.payload_of(sample))
@@ -102,32 +259,16 @@ class Agent:
         task = self.task_inbox.decode(key_expr, payload)
         if task is None:
             return
-        if task.object.d_max < task.object.d_min:
-            self.task_inbox.reject(key_expr, "invalid", "d_max < d_min")
-            return
         with self._cond:
-            if self.task is not None and task.seq <= self.task.seq:
-                return  # an older or repeated broadcast
-            try:
-                cage = Cage.for_object(
-                    task.object.d_min,
-                    task.object.d_max,
-                    task.object.eps,
-                    self.params,
-                    task.object.enclosing_radius,
-                )
-            except ValueError as exc:
-                self.task_inbox.reject(key_expr, "invalid", str(exc))
+            why = self.core.accept_task(task)
+            if why is not None:
+                self.task_inbox.reject(key_expr, "invalid", why)
                 return
-            self.task, self.cage = task, cage
-            self._tasks[task.seq] = (task, cage)
-            for old in sorted(self._tasks)[:-16]:
-                del self._tasks[old]
             self._cond.notify_all()
 
     def _on_task_query(self, query: zenoh.Query) -> None:
         with self._cond:
-            task = self.task
+            task = self.core.task
         if task is not None:
             query.reply(self.keys.task, encode(task))
 
@@ -159,134 +300,42 @@ class Agent:
                 self.hal.stop()
 
     def step(self, frame: SensorFrame) -> None:
-        """One control period: Fig. 3."""
-        task, cage = self._task_for(frame)
-        p = self.params
-        theta = frame.pose.theta
-        q = np.array(
-            [frame.pose.x + p.offset * math.cos(theta), frame.pose.y + p.offset * math.sin(theta)]
-        )
-        if frame.lockstep:
-            self._await_neighbours(frame)
-        if task is None or cage is None or frame.object is None or task.flag in ("idle", "abort"):
-            if task is not None and task.flag != self._last_flag and task.flag == "abort":
-                log.info("abort: motors stopped")
-            if task is not None and task.flag == "abort":
-                self.controller.reset()
-            self._last_flag = task.flag if task is not None else "idle"
-            self._publish(frame, q, theta, 0.0, 0.0, None)
-            self.hal.stop()
-            return
-        self._last_flag = task.flag
-        neighbours = self._neighbours(frame, q)
-        c_ref, c_dot = reference(task.trajectory, frame.stamp)
-        try:
-            decision = self.controller.step(
-                q,
-                theta,
-                np.array([frame.object.x, frame.object.y]),
-                cage,
-                neighbours,
-                reference=c_ref,
-                reference_velocity=c_dot,
-                global_closure=task.global_closure,
-            )
-        except ValueError as exc:
-            log.error("controller rejected its input (%s); motors stopped this period", exc)
-            self._publish(frame, q, theta, 0.0, 0.0, None)
-            self.hal.stop()
-            return
-        vx, vy = decision.u
-        self._publish(frame, q, theta, float(vx), float(vy), decision)
-        self.hal.set_velocity(decision.v, decision.w)
-
-    def _task_for(self, frame: SensorFrame) -> tuple[Task | None, Cage | None]:
-        """The task in force. Lockstep: exactly the one the frame names (waiting briefly for it),
-        so a task change lands on the same tick in every run."""
+        """One control period: Fig. 3 (sense → decide → act → tell)."""
         with self._cond:
-            if not frame.lockstep or frame.task_seq == 0:
-                return self.task, self.cage
-            deadline = time.monotonic() + LOCKSTEP_WAIT_S
-            while (self.task is None or self.task.seq < frame.task_seq) and (
-                remaining := deadline - time.monotonic()
-            ) > 0:
-                self._cond.wait(remaining)
-            usable = [seq for seq in self._tasks if seq <= frame.task_seq]
-            if not usable:
-                log.warning("lockstep tick %d: task %d never arrived", frame.tick, frame.task_seq)
-                return self.task, self.cage
-            return self._tasks[max(usable)]
-
-    def _await_neighbours(self, frame: SensorFrame) -> None:
-        """Lockstep barrier: wait until every expected robot's state for the previous tick is in."""
-        if frame.tick == 0 or not frame.expect:
-            return
-        deadline = time.monotonic() + LOCKSTEP_WAIT_S
-        want = frame.tick - 1
-        with self._cond:
-            while True:
-                missing = [
-                    k
-                    for k in frame.expect
-                    if k not in self.heard or self.heard[k].state.tick < want
-                ]
-                remaining = deadline - time.monotonic()
-                if not missing or remaining <= 0:
-                    break
-                self._cond.wait(remaining)
-        if missing:
-            log.warning("lockstep tick %d: no state from %s; going on without", frame.tick, missing)
-
-    def _neighbours(self, frame: SensorFrame, q: np.ndarray) -> NeighbourStates:
-        """Fresh neighbours' last states, in range, sorted by position (order-independent sums)."""
-        oldest = frame.stamp - STALE_PERIODS * frame.dt - 1e-9
-        rows = []
-        with self._cond:
-            for robot, heard in list(self.heard.items()):
-                s = heard.state
-                if frame.lockstep and s.tick >= frame.tick:
-                    # Already from this tick: not every robot would have seen it yet.
-                    if heard.previous is None or heard.previous.tick >= frame.tick:
-                        continue
-                    s = heard.previous
-                if s.stamp < oldest:
-                    if s.stamp < oldest - 10.0:
-                        del self.heard[robot]
-                    continue
-                if math.hypot(s.x - q[0], s.y - q[1]) > self.params.sensing_radius:
-                    continue
-                rows.append((robot, s.x, s.y, s.mode, s.quorum))
-        rows.sort(key=lambda r: (r[1], r[2], r[0]))
-        return NeighbourStates.from_rows(rows)
-
-    def _publish(
-        self,
-        frame: SensorFrame,
-        q: np.ndarray,
-        theta: float,
-        vx: float,
-        vy: float,
-        decision: object | None,
-    ) -> None:
-        self._seq += 1
-        mode = int(decision.mode) if decision is not None else int(Mode.APPROACH)  # type: ignore[attr-defined]
-        state = RobotState(
-            seq=self._seq,
-            tick=frame.tick,
-            stamp=frame.stamp,
-            x=float(q[0]),
-            y=float(q[1]),
-            theta=theta,
-            vx=vx,
-            vy=vy,
-            mode=mode,
-            quorum=int(decision.quorum) if decision is not None else 0,  # type: ignore[attr-defined]
-            closure=bool(decision.closure) if decision is not None else False,  # type: ignore[attr-defined]
-            battery=frame.power.charge,
-            i_plus=getattr(decision, "i_plus", None),
-            i_minus=getattr(decision, "i_minus", None),
-        )
+            if frame.lockstep:
+                self._await_lockstep_inputs(frame)
+            task, cage = self.core.task_for(frame.task_seq if frame.lockstep else 0)
+            state, command = self.core.step(frame, task, cage)
         self._state_pub.put(encode(state))
+        if command is None:
+            self.hal.stop()
+        else:
+            self.hal.set_velocity(*command)
+
+    def _await_lockstep_inputs(self, frame: SensorFrame) -> None:
+        """Lockstep barrier (lock held): the task the frame names and every expected robot's
+        state for the previous tick, so a run does not depend on message timing."""
+        deadline = time.monotonic() + LOCKSTEP_WAIT_S
+
+        def wait(done: object) -> bool:
+            while not done():  # type: ignore[operator]
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._cond.wait(remaining)
+            return True
+
+        core = self.core
+        if frame.task_seq and not wait(
+            lambda: core.task is not None and core.task.seq >= frame.task_seq
+        ):
+            log.warning("lockstep tick %d: task %d never arrived", frame.tick, frame.task_seq)
+        if frame.tick > 0 and frame.expect and not wait(lambda: not core.missing(frame)):
+            log.warning(
+                "lockstep tick %d: no state from %s; going on without",
+                frame.tick,
+                core.missing(frame),
+            )
 
     def close(self) -> None:
         self.hal.close()

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import sys
 import uuid
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from swarm import __version__, bus
@@ -65,36 +65,14 @@ def _router(args: argparse.Namespace) -> int:
 
 
 def _world(args: argparse.Namespace) -> int:
-    from swarm.messages import Pose2D
-    from swarm.world import SensorSpec, World, WorldConfig
-    from swarm.world_server import WorldServer, initial_spawn
+    from swarm.world_server import WorldServer, build_world
 
     configure("world", level=args.log_level)
     sc = _scenario(args)
     shape = sc.shape()
-    params = sc.params()
     cage = sc.cage()
-    config = WorldConfig(
-        dt=sc.dt,
-        seed=sc.seed,
-        arena=args.arena,
-        sensors=SensorSpec(
-            tracker_sigma_xy=sc.tracker_sigma_xy,
-            tracker_sigma_theta=math.radians(sc.tracker_sigma_theta_deg),
-            laser_beams=sc.laser_beams,
-        ),
-    )
-    world = World(config, shape, Pose2D(sc.object_x, sc.object_y, 0.0))
+    world, spawn = build_world(sc, arena=args.arena)
     centre = (sc.object_x, sc.object_y)
-    spawn = initial_spawn(
-        sc.robots,
-        centre,
-        cage.radius,
-        sc.spawn_inner,
-        sc.spawn_outer,
-        sc.seed,
-        params.element_radius,
-    )
     with bus.role_session(args.connect, "world") as (session, stop):
         server = WorldServer(
             session,
@@ -142,7 +120,13 @@ def _agent(args: argparse.Namespace) -> int:
 
 
 def _supervisor(args: argparse.Namespace) -> int:
-    from swarm.supervisor import Supervisor, build_task_parts, governor_for, write_report
+    from swarm.supervisor import (
+        Supervisor,
+        build_task_parts,
+        governor_for,
+        write_report,
+        write_trace,
+    )
 
     configure("supervisor", level=args.log_level)
     sc = _scenario(args)
@@ -159,11 +143,14 @@ def _supervisor(args: argparse.Namespace) -> int:
             global_closure=sc.global_closure,
             autostart=not args.wait_start,
             governor=governor_for(sc),
+            trace=bool(args.trace),
         )
 
         def report() -> None:
             if args.report:
                 write_report(Path(args.report), sc, sup.results())
+            if args.trace and sup.trace is not None:
+                write_trace(Path(args.trace), sup.trace)
 
         sup.run(stop, linger=1.0 if args.exit_when_done else float("inf"), on_done=report)
         report()
@@ -177,6 +164,22 @@ def _dashboard(args: argparse.Namespace) -> int:
     with bus.role_session(args.connect, "dashboard") as (session, stop):
         Dashboard(session, bus.Keys(args.run), host=args.host, port=args.port).run(stop)
     return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from swarm.inprocess import run_inprocess
+    from swarm.supervisor import write_report, write_trace
+
+    configure("run", level=args.log_level)
+    sc = replace(_scenario(args), clock="lockstep")
+    results, trace = run_inprocess(sc, trace=bool(args.trace), scans=not args.no_laser)
+    if args.report:
+        write_report(Path(args.report), sc, results)
+    if args.trace and trace is not None:
+        write_trace(Path(args.trace), trace)
+    keys = ("success", "phase", "t_first_closure", "t_all_transport", "t_success", "rmse")
+    print(json.dumps({k: results.get(k) for k in (*keys, "sim_time", "wall_time")}, indent=2))
+    return 0 if results["success"] else 1
 
 
 def _up(args: argparse.Namespace) -> int:
@@ -220,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("supervisor", help="run the supervisor")
     _common(p)
     p.add_argument("--report", help="write the run report (JSON) here at the end")
+    p.add_argument("--trace", help="write the per-tick trace (JSON) here at the end")
     p.add_argument("--wait-start", action="store_true", help="start idle; wait for a start flag")
     p.add_argument("--exit-when-done", action="store_true")
     p.set_defaults(handler=_supervisor)
@@ -230,9 +234,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=8080)
     p.set_defaults(handler=_dashboard)
 
+    p = sub.add_parser(
+        "run", help="run one scenario in this process (lockstep, no Zenoh): the experiments' runner"
+    )
+    _common(p)
+    p.add_argument("--report", help="write the run report (JSON) here")
+    p.add_argument("--trace", help="write the per-tick trace (JSON) here")
+    p.add_argument("--no-laser", action="store_true", help="skip the laser (unused by the caging)")
+    p.set_defaults(handler=_run)
+
     p = sub.add_parser("up", help="launch router, world, supervisor and N agents")
     _common(p)
     p.add_argument("--report", help="write the run report (JSON) here")
+    p.add_argument("--trace", help="write the per-tick trace (JSON) here")
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--port", type=int, help="router port (default: a free one)")
     p.add_argument("--no-dashboard", action="store_true")

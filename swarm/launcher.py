@@ -131,6 +131,8 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
         dashboard = not args.no_dashboard
         exit_when_done = args.exit_when_done or not dashboard
         sup_args = ["supervisor", *common, "--report", str(report)]
+        if args.trace:
+            sup_args += ["--trace", str(Path(args.trace).resolve())]
         if exit_when_done:
             sup_args.append("--exit-when-done")
         if args.wait_start:

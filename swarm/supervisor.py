@@ -77,11 +77,16 @@ class Metrics:
         }
 
 
-class Supervisor:
+class SupervisorCore:
+    """The supervisor's decisions without I/O: the task in force and its changes, the verdict and
+    the run's metrics, from the tracker's truth and the robots' published states.
+
+    `Supervisor` feeds it from the bus; the in-process runner feeds it directly. Task changes go
+    out through `_announce`.
+    """
+
     def __init__(
         self,
-        session: zenoh.Session,
-        keys: bus.Keys,
         obj: ObjectSpec,
         trajectory: Trajectory,
         cage: Cage,
@@ -90,15 +95,15 @@ class Supervisor:
         global_closure: bool = False,
         autostart: bool = True,
         governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,
+        trace: bool = False,
     ) -> None:
-        self.session, self.keys = session, keys
         self.cage, self.offset, self.duration = cage, offset, duration
         self.global_closure_mode = global_closure
         # Robustness measure (named, switchable, reported): a reference governor that holds c(t)
         # while the object lags it by more than governor[0]·r_cage, resuming below
         # governor[1]·r_cage or after governor[2] s on hold (a concave object may rest off-centre
-        # in its cage for good), so a
-        # cage that regressed to SURROUND is not left behind by a reference that kept running.
+        # in its cage for good), so a cage that regressed to SURROUND is not left behind by a
+        # reference that kept running.
         self.governor = governor
         self._governor_hold = False
         self.task = Task(
@@ -110,83 +115,31 @@ class Supervisor:
             flag="start" if autostart else "idle",
             global_closure=False if global_closure else None,
         )
-        self.truth_inbox = bus.Inbox(WorldTruth, "supervisor")
-        self.state_inbox = bus.Inbox(RobotState, "supervisor")
-        self.control_inbox = bus.Inbox(SupervisorControl, "supervisor")
         self.metrics = Metrics()
-        self.states: dict[str, RobotState] = {}
-        self.alive: set[str] = set()
         self.phase = "idle" if not autostart else "approach"
         self.t_start: float | None = None
         self.now = 0.0
         self._near_goal_since: float | None = None
-        self._lock = threading.Lock()
-        self._inbox: queue.Queue[WorldTruth | SupervisorControl] = queue.Queue()
-        self._history: dict[str, list[RobotState]] = {}  # last states per robot (lockstep)
         self._last_mode: dict[str, int] = {}
-        self._state_cond = threading.Condition(self._lock)
-        self._status_seq = 0
         self._wall_start = time.monotonic()
         self.done = threading.Event()
         self.last_truth: WorldTruth | None = None
+        self.trace: list[dict[str, Any]] | None = [] if trace else None
 
-    # --- bus ---------------------------------------------------------------------------------
-
-    def _on_truth(self, sample: zenoh.Sample) -> None:
-        truth = self.truth_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
-        if truth is not None:
-            self._inbox.put(truth)
-
-    def _on_state(self, sample: zenoh.Sample) -> None:
-        key_expr = str(sample.key_expr)
-        state = self.state_inbox.decode(key_expr, bus.payload_of(sample))
-        if state is None:
-            return
-        robot = bus.Keys.robot_of(key_expr)
-        with self._lock:
-            prev = self.states.get(robot)
-            if prev is not None and state.seq <= prev.seq:
-                return
-            self.states[robot] = state
-            hist = self._history.setdefault(robot, [])
-            hist.append(state)
-            del hist[:-4]
-            self._state_cond.notify_all()
-
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        robot = bus.Keys.robot_of(str(sample.key_expr))
-        with self._lock:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.alive.add(robot)
-            else:
-                self.alive.discard(robot)
-                self.states.pop(robot, None)
-
-    def _on_control(self, sample: zenoh.Sample) -> None:
-        msg = self.control_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
-        if msg is None:
-            return
-        if msg.flag not in (None, "start", "hold", "resume", "abort"):
-            self.control_inbox.reject(str(sample.key_expr), "invalid", f"flag {msg.flag!r}")
-            return
-        self._inbox.put(msg)
-
-    def _on_task_query(self, query: zenoh.Query) -> None:
-        query.reply(self.keys.task, encode(self.task))
+    def _announce(self, task: Task) -> None:
+        """A new task is in force (the bus node broadcasts it)."""
 
     # --- task changes ------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Announce the task in force: the first broadcast of a run."""
+        self._broadcast()
 
     def _broadcast(self, **changes: Any) -> None:
         self.task = msgspec.structs.replace(
             self.task, seq=self.task.seq + 1, stamp=self.now, **changes
         )
-        self.session.put(
-            self.keys.task,
-            encode(self.task),
-            priority=zenoh.Priority.REAL_TIME,
-            express=True,
-            congestion_control=zenoh.CongestionControl.BLOCK,
-        )
+        self._announce(self.task)
         log.info(
             "task %d: flag=%s trajectory=%s anchored=%s",
             self.task.seq,
@@ -195,7 +148,8 @@ class Supervisor:
             self.task.trajectory.origin is not None,
         )
 
-    def _apply_control(self, msg: SupervisorControl) -> None:
+    def apply_control(self, msg: SupervisorControl) -> None:
+        """An operator's order: a new trajectory, hold, resume, abort or start."""
         traj = self.task.trajectory
         changes: dict[str, Any] = {}
         if msg.trajectory is not None:
@@ -228,9 +182,12 @@ class Supervisor:
 
     # --- judging -----------------------------------------------------------------------------
 
-    def _judge(self, truth: WorldTruth) -> None:
+    def judge(self, truth: WorldTruth, used: dict[str, RobotState]) -> None:
+        """One tick of the overhead view, with the robots' states to judge it by."""
         self.now = truth.stamp
         self.last_truth = truth
+        if self.trace is not None and not self.done.is_set():
+            self._record(truth, used)
         m = self.metrics
         if truth.overlaps:
             m.overlap_ticks += 1
@@ -242,7 +199,6 @@ class Supervisor:
         if self.t_start is None:
             self.t_start = truth.stamp
         elapsed = truth.stamp - self.t_start
-        used = self._states_for(truth)
         modes = [s.mode for s in used.values()]
         closures = [s.closure for s in used.values()]
         for robot, s in used.items():
@@ -302,32 +258,22 @@ class Supervisor:
         if elapsed > self.duration:
             self._finish("failure", f"timeout after {self.duration:.0f} s")
 
-    def _states_for(self, truth: WorldTruth) -> dict[str, RobotState]:
-        """The robots' states to judge `truth` by. In lockstep: exactly each robot's state of the
-        previous tick (waiting briefly for it), so the verdict does not depend on timing."""
-        with self._lock:
-            if truth.clock != "lockstep":
-                return {k: s for k, s in self.states.items() if k in self.alive or not self.alive}
-            want = truth.tick - 1
-            robots = [r.key for r in truth.robots]
-            deadline = time.monotonic() + 2.0
-            while True:
-                missing = [
-                    k
-                    for k in robots
-                    if not self._history.get(k) or self._history[k][-1].tick < want
-                ]
-                remaining = deadline - time.monotonic()
-                if not missing or remaining <= 0 or want < 0:
-                    break
-                self._state_cond.wait(remaining)
-            used = {}
-            for k in robots:
-                for s in reversed(self._history.get(k, [])):
-                    if s.tick <= want:
-                        used[k] = s
-                        break
-            return used
+    def _record(self, truth: WorldTruth, used: dict[str, RobotState]) -> None:
+        """One row of the trace: object, reference, and each robot's true position and mode."""
+        assert self.trace is not None
+        c, _ = reference(self.task.trajectory, truth.stamp)
+        o = truth.object
+        self.trace.append(
+            {
+                "t": truth.stamp,
+                "object": [o.x, o.y, o.theta],
+                "reference": None if c is None else [float(c[0]), float(c[1])],
+                "robots": {
+                    r.key: [r.x, r.y, used[r.key].mode if r.key in used else -1]
+                    for r in truth.robots
+                },
+            }
+        )
 
     def _govern(self, err: float, traj: Trajectory) -> None:
         assert self.governor is not None
@@ -374,6 +320,132 @@ class Supervisor:
             self._broadcast(flag="abort" if phase == "failure" else "hold")
         self.done.set()
 
+    def results(self) -> dict[str, Any]:
+        return {
+            "success": self.phase == "success",
+            "phase": self.phase,
+            "reason": getattr(self, "reason", ""),
+            **self.metrics.summary(),
+            "sim_time": (getattr(self, "t_end", self.now) - self.t_start)
+            if self.t_start is not None
+            else 0.0,
+            "wall_time": time.monotonic() - self._wall_start,
+        }
+
+
+class Supervisor(SupervisorCore):
+    """The supervisor process: `SupervisorCore` on the bus. It serves the task to late joiners,
+    re-broadcasts it, publishes status, and in lockstep acknowledges every judged tick."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: bus.Keys,
+        obj: ObjectSpec,
+        trajectory: Trajectory,
+        cage: Cage,
+        offset: float = 0.05,
+        duration: float = 600.0,
+        global_closure: bool = False,
+        autostart: bool = True,
+        governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,
+        trace: bool = False,
+    ) -> None:
+        super().__init__(
+            obj, trajectory, cage, offset, duration, global_closure, autostart, governor, trace
+        )
+        self.session, self.keys = session, keys
+        self.truth_inbox = bus.Inbox(WorldTruth, "supervisor")
+        self.state_inbox = bus.Inbox(RobotState, "supervisor")
+        self.control_inbox = bus.Inbox(SupervisorControl, "supervisor")
+        self.states: dict[str, RobotState] = {}
+        self.alive: set[str] = set()
+        self._lock = threading.Lock()
+        self._inbox: queue.Queue[WorldTruth | SupervisorControl] = queue.Queue()
+        self._history: dict[str, list[RobotState]] = {}  # last states per robot (lockstep)
+        self._state_cond = threading.Condition(self._lock)
+        self._status_seq = 0
+
+    def _announce(self, task: Task) -> None:
+        self.session.put(
+            self.keys.task,
+            encode(task),
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+
+    # --- bus ---------------------------------------------------------------------------------
+
+    def _on_truth(self, sample: zenoh.Sample) -> None:
+        truth = self.truth_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+        if truth is not None:
+            self._inbox.put(truth)
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        key_expr = str(sample.key_expr)
+        state = self.state_inbox.decode(key_expr, bus.payload_of(sample))
+        if state is None:
+            return
+        robot = bus.Keys.robot_of(key_expr)
+        with self._lock:
+            prev = self.states.get(robot)
+            if prev is not None and state.seq <= prev.seq:
+                return
+            self.states[robot] = state
+            hist = self._history.setdefault(robot, [])
+            hist.append(state)
+            del hist[:-4]
+            self._state_cond.notify_all()
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        robot = bus.Keys.robot_of(str(sample.key_expr))
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(robot)
+            else:
+                self.alive.discard(robot)
+                self.states.pop(robot, None)
+
+    def _on_control(self, sample: zenoh.Sample) -> None:
+        msg = self.control_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+        if msg is None:
+            return
+        if msg.flag not in (None, "start", "hold", "resume", "abort"):
+            self.control_inbox.reject(str(sample.key_expr), "invalid", f"flag {msg.flag!r}")
+            return
+        self._inbox.put(msg)
+
+    def _on_task_query(self, query: zenoh.Query) -> None:
+        query.reply(self.keys.task, encode(self.task))
+
+    def _states_for(self, truth: WorldTruth) -> dict[str, RobotState]:
+        """The robots' states to judge `truth` by. In lockstep: exactly each robot's state of the
+        previous tick (waiting briefly for it), so the verdict does not depend on timing."""
+        with self._lock:
+            if truth.clock != "lockstep":
+                return {k: s for k, s in self.states.items() if k in self.alive or not self.alive}
+            want = truth.tick - 1
+            robots = [r.key for r in truth.robots]
+            deadline = time.monotonic() + 2.0
+            while True:
+                missing = [
+                    k
+                    for k in robots
+                    if not self._history.get(k) or self._history[k][-1].tick < want
+                ]
+                remaining = deadline - time.monotonic()
+                if not missing or remaining <= 0 or want < 0:
+                    break
+                self._state_cond.wait(remaining)
+            used = {}
+            for k in robots:
+                for s in reversed(self._history.get(k, [])):
+                    if s.tick <= want:
+                        used[k] = s
+                        break
+            return used
+
     def _ack(self, judged: int) -> None:
         self._judged = judged
         self.session.put(
@@ -404,14 +476,7 @@ class Supervisor:
 
     def results(self) -> dict[str, Any]:
         return {
-            "success": self.phase == "success",
-            "phase": self.phase,
-            "reason": getattr(self, "reason", ""),
-            **self.metrics.summary(),
-            "sim_time": (getattr(self, "t_end", self.now) - self.t_start)
-            if self.t_start is not None
-            else 0.0,
-            "wall_time": time.monotonic() - self._wall_start,
+            **super().results(),
             "rejected": dict(
                 self.truth_inbox.rejected + self.state_inbox.rejected + self.control_inbox.rejected
             ),
@@ -466,7 +531,7 @@ class Supervisor:
         ]
         token = self.session.liveliness().declare_token(self.keys.supervisor_alive)
         entities.append(token)
-        self._broadcast()
+        self.start()
         self._ack(-1)
         last_status = 0.0
         last_rebroadcast = time.monotonic()
@@ -478,9 +543,9 @@ class Supervisor:
                 except queue.Empty:
                     item = None
                 if isinstance(item, SupervisorControl):
-                    self._apply_control(item)
+                    self.apply_control(item)
                 elif item is not None:
-                    self._judge(item)
+                    self.judge(item, self._states_for(item))
                     if item.clock == "lockstep":
                         self._ack(item.tick)
                 wall = time.monotonic()
@@ -534,6 +599,15 @@ def build_task_parts(sc: Any) -> tuple[ObjectSpec, Trajectory, Cage]:
         points=list(sc.points),
     )
     return obj, traj, sc.cage()
+
+
+def write_trace(path: Any, trace: list[dict[str, Any]]) -> None:
+    """The per-tick trace (object, reference, robots' positions and modes) as JSON."""
+    import json
+    from pathlib import Path
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(trace, separators=(",", ":")))
 
 
 def write_report(path: Any, sc: Any, results: dict[str, Any]) -> None:

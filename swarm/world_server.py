@@ -28,7 +28,8 @@ from swarm.messages import (
     WorldInfo,
     encode,
 )
-from swarm.world import World, spawn_poses
+from swarm.scenario import Scenario
+from swarm.world import SensorSpec, World, WorldConfig, spawn_poses
 
 log = logging.getLogger("swarm.world")
 
@@ -222,30 +223,14 @@ class WorldServer:
         if with_scan:
             self._last_scan_time = w.time
         lockstep = self.clock == "lockstep"
-        positions = {t.key: (t.x, t.y) for t in w.robot_truth()} if lockstep else {}
-        for robot in list(w.robots):
-            expect: list[str] = []
-            if lockstep:
-                x, y = positions[robot]
-                expect = sorted(
-                    k
-                    for k in expect_from
-                    if k != robot
-                    and k in positions
-                    and math.hypot(positions[k][0] - x, positions[k][1] - y) <= EXPECT_RADIUS
-                )
-            frame = SensorFrame(
-                tick=w.tick,
-                stamp=w.time,
-                dt=w.config.dt,
-                pose=w.tracker_pose(robot),
-                odom=w.odometry(robot),
-                power=w.power(robot),
-                object=w.object_observation(robot),
-                scan=w.scan(robot) if with_scan else None,
-                lockstep=lockstep,
-                expect=expect,
-            )
+        frames = sensor_frames(
+            w,
+            with_scan=with_scan,
+            lockstep=lockstep,
+            expect_from=expect_from,
+            task_seq=self.task_seq if lockstep and self.supervised else 0,
+        )
+        for robot, frame in frames.items():
             self._publisher(robot).put(encode(frame))
 
     def _publish_truth(self) -> None:
@@ -384,6 +369,73 @@ class WorldServer:
                     self.world.set_command(robot, cmd.v, cmd.w)
                 answered_last = set(self.answered)
                 self.world.step()
+
+
+def sensor_frames(
+    world: World,
+    *,
+    with_scan: bool,
+    lockstep: bool,
+    expect_from: set[str],
+    task_seq: int = 0,
+) -> dict[str, SensorFrame]:
+    """Every robot's frame for the current tick, as its HAL delivers it.
+
+    Lockstep frames name the robots (within `EXPECT_RADIUS`, truth) whose states of the previous
+    tick the agent must wait for, and the task (by seq) in force for this tick.
+    """
+    positions = {t.key: (t.x, t.y) for t in world.robot_truth()} if lockstep else {}
+    frames = {}
+    for robot in list(world.robots):
+        expect: list[str] = []
+        if lockstep:
+            x, y = positions[robot]
+            expect = sorted(
+                k
+                for k in expect_from
+                if k != robot
+                and k in positions
+                and math.hypot(positions[k][0] - x, positions[k][1] - y) <= EXPECT_RADIUS
+            )
+        frames[robot] = SensorFrame(
+            tick=world.tick,
+            stamp=world.time,
+            dt=world.config.dt,
+            pose=world.tracker_pose(robot),
+            odom=world.odometry(robot),
+            power=world.power(robot),
+            object=world.object_observation(robot),
+            scan=world.scan(robot) if with_scan else None,
+            lockstep=lockstep,
+            expect=expect,
+            task_seq=task_seq,
+        )
+    return frames
+
+
+def build_world(sc: Scenario, arena: float | None = None) -> tuple[World, list[Pose2D]]:
+    """The scenario's world (object placed, no robots yet) and the robots' E1 start poses."""
+    config = WorldConfig(
+        dt=sc.dt,
+        seed=sc.seed,
+        arena=arena,
+        sensors=SensorSpec(
+            tracker_sigma_xy=sc.tracker_sigma_xy,
+            tracker_sigma_theta=math.radians(sc.tracker_sigma_theta_deg),
+            laser_beams=sc.laser_beams,
+        ),
+    )
+    world = World(config, sc.shape(), Pose2D(sc.object_x, sc.object_y, 0.0))
+    spawn = initial_spawn(
+        sc.robots,
+        (sc.object_x, sc.object_y),
+        sc.cage().radius,
+        sc.spawn_inner,
+        sc.spawn_outer,
+        sc.seed,
+        sc.params().element_radius,
+    )
+    return world, spawn
 
 
 def initial_spawn(

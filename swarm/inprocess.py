@@ -1,0 +1,104 @@
+"""The in-process runner: one scenario in lockstep, without separate processes or Zenoh.
+
+It drives the same `World`, `AgentCore` and `SupervisorCore` as a multi-process lockstep run, in
+the same order, so one seed gives the same trajectory either way (tests/test_inprocess.py), at a
+fraction of the cost. Experiment batches use it; live runs stay multi-process.
+
+The order of one tick k, as in `WorldServer._run_lockstep`:
+  1. the world's frames for tick k (each names the task in force: the one after judging k − 1);
+  2. the supervisor judges the truth of tick k by the robots' states of tick k − 1;
+  3. every robot steps on its frame, with neighbours' states of tick k − 1;
+  4. the robots' states are delivered to every other robot; the world applies the commands and
+     steps.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+from swarm.agent import AgentCore
+from swarm.hal.base import MotorLimits
+from swarm.messages import RobotState, Task
+from swarm.scenario import Scenario
+from swarm.supervisor import SupervisorCore, build_task_parts, governor_for
+from swarm.world_server import build_world, sensor_frames
+
+
+class _LocalSupervisor(SupervisorCore):
+    """A supervisor whose broadcasts reach the robots by a direct call."""
+
+    def __init__(self, robots: dict[str, AgentCore], **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.robots = robots
+
+    def _announce(self, task: Task) -> None:
+        for core in self.robots.values():
+            core.accept_task(task)
+
+
+def robot_keys(count: int) -> list[str]:
+    """The bus keys `swarm up` gives its robots (r000, r001, ...)."""
+    return [f"r{i:03d}" for i in range(count)]
+
+
+def run_inprocess(
+    sc: Scenario, *, trace: bool = False, scans: bool = True, max_ticks: int | None = None
+) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
+    """Run `sc` to its verdict; returns (the run report's results, the trace if asked for).
+
+    `scans=False` skips the laser (the caging controller does not read it; the trajectory is
+    the same).
+    """
+    wall0 = time.monotonic()
+    sc = replace(sc, clock="lockstep")
+    params = sc.params()
+    world, spawn = build_world(sc)
+    robots = {key: AgentCore(key, params) for key in robot_keys(sc.robots)}
+    obj, traj, cage = build_task_parts(sc)
+    sup = _LocalSupervisor(
+        robots,
+        obj=obj,
+        trajectory=traj,
+        cage=cage,
+        offset=params.offset,
+        duration=sc.duration,
+        global_closure=sc.global_closure,
+        governor=governor_for(sc),
+        trace=trace,
+    )
+    sup.start()
+    for key, pose in zip(sorted(robots), spawn, strict=True):
+        world.add_robot(key, pose)
+    limits = MotorLimits(v_max=world.config.robot.v_max, w_max=world.config.robot.w_max)
+    task_seq = sup.task.seq
+    last_scan = -1e9
+    answered: set[str] = set()
+    states: dict[str, RobotState] = {}
+    while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
+        with_scan = scans and world.time - last_scan >= world.config.sensors.laser_period - 1e-9
+        if with_scan:
+            last_scan = world.time
+        frames = sensor_frames(
+            world, with_scan=with_scan, lockstep=True, expect_from=answered, task_seq=task_seq
+        )
+        truth = world.truth("lockstep")
+        sup.judge(truth, {r.key: states[r.key] for r in truth.robots if r.key in states})
+        task_seq = sup.task.seq  # in force from the next tick on
+        states = {}
+        for key, frame in frames.items():
+            core = robots[key]
+            state, command = core.step(frame, *core.task_for(frame.task_seq))
+            world.set_command(key, *(limits.saturate(*command) if command else (0.0, 0.0)))
+            states[key] = state
+        for key, state in states.items():
+            for other, core in robots.items():
+                if other != key:
+                    core.hear(key, state, world.time)
+        answered = set(frames)
+        world.step()
+    results = {**sup.results(), "runner": "inprocess", "wall_time": time.monotonic() - wall0}
+    results["ticks"] = world.tick
+    results["laser"] = scans
+    return results, sup.trace

@@ -1,0 +1,92 @@
+"""The in-process runner drives the same agent, world and supervisor code as a multi-process
+lockstep run: one seed gives the same trajectory, tick for tick, either way."""
+
+import json
+import sys
+
+import pytest
+
+from swarm.inprocess import run_inprocess
+from swarm.scenario import Scenario
+from tests.conftest import free_port
+
+COMPARED = (
+    "success",
+    "phase",
+    "t_first_closure",
+    "t_all_transport",
+    "t_success",
+    "mse",
+    "rmse",
+    "mean_error",
+    "crosstrack_rms",
+    "overlaps",
+    "min_robot_gap",
+    "mode_regressions",
+    "sim_time",
+)
+
+
+@pytest.mark.multiprocess
+@pytest.mark.timeout(180)
+def test_inprocess_and_multiprocess_lockstep_give_the_same_trajectory(procs, tmp_path):
+    sc = Scenario(
+        robots=4, object="torus", trajectory="sinusoidal", seed=3, duration=50.0, clock="lockstep"
+    )
+    report, trace = tmp_path / "mp-report.json", tmp_path / "mp-trace.json"
+    up = procs.start(
+        "up",
+        "up",
+        *("--robots", "4", "--object", "torus", "--trajectory", "sinusoidal", "--seed", "3"),
+        *("--duration", "50", "--clock", "lockstep", "--no-dashboard"),
+        *("--port", str(free_port()), "--runs-dir", str(tmp_path / "runs")),
+        *("--report", str(report), "--trace", str(trace)),
+    )
+    up.wait(timeout=150)
+    assert report.exists(), procs.log("up")
+    multi = json.loads(report.read_text())
+    multi_trace = json.loads(trace.read_text())
+
+    single, single_trace = run_inprocess(sc, trace=True)
+
+    assert multi["t_all_transport"] is not None, "the run must reach TRANSPORT to compare it"
+    assert {k: single[k] for k in COMPARED} == {k: multi[k] for k in COMPARED}
+    assert single_trace is not None and len(single_trace) == len(multi_trace) > 900
+    for i, (a, b) in enumerate(zip(single_trace, multi_trace, strict=True)):
+        assert a == b, f"tick {i} differs:\n in-process    {a}\n multi-process {b}"
+
+
+def test_inprocess_runs_are_reproducible_and_seeded():
+    sc = Scenario(robots=3, object="torus", trajectory="waypoint", seed=5, duration=8.0)
+    first, t1 = run_inprocess(sc, trace=True, scans=False)
+    again, t2 = run_inprocess(sc, trace=True, scans=False)
+    _, t3 = run_inprocess(Scenario(**{**sc.as_dict(), "seed": 6}), trace=True, scans=False)
+    assert t1 == t2
+    assert {k: first[k] for k in COMPARED} == {k: again[k] for k in COMPARED}
+    assert t1 != t3
+    assert first["runner"] == "inprocess" and first["sim_time"] == pytest.approx(8.05)
+
+
+def test_the_laser_does_not_change_the_trajectory():
+    sc = Scenario(robots=3, object="torus", seed=2, duration=5.0)
+    assert run_inprocess(sc, trace=True)[1] == run_inprocess(sc, trace=True, scans=False)[1]
+
+
+def test_swarm_run_writes_report_and_trace(tmp_path):
+    import subprocess
+
+    report, trace = tmp_path / "r.json", tmp_path / "t.json"
+    done = subprocess.run(
+        [
+            *(sys.executable, "-m", "swarm", "run", "--robots", "3", "--duration", "3"),
+            *("--report", str(report), "--trace", str(trace), "--seed", "4", "--no-laser"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 1, done.stderr  # 3 s is a timeout: failure, exit status 1
+    data = json.loads(report.read_text())
+    assert data["seed"] == 4 and data["scenario"]["clock"] == "lockstep"
+    assert data["runner"] == "inprocess" and data["phase"] == "failure"
+    assert len(json.loads(trace.read_text())) == 62  # ticks 0 .. 61: the first past 3 s
