@@ -182,6 +182,62 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if results["success"] else 1
 
 
+def _value(text: str) -> object:
+    """A sweep value: JSON (numbers, true/false) or else a plain string (a rule's name)."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from swarm import experiments as ex
+    from swarm.results import write_outputs
+
+    configure("experiment", level=args.log_level)
+    out = Path(args.out or Path("results") / args.which)
+    objects = [o for o in args.objects.split(",") if o]
+    parameter = None
+    if args.which == "table2":
+        sizes = [int(n) for n in args.sizes.split(",")] if args.sizes else None
+        per_band = None
+        if args.per_band is not None:
+            per_band = {(o, b): args.per_band for o in objects for b in ("small", "large")}
+        trials = ex.table2_trials(objects, sizes, per_band, args.seed, args.duration or 600.0)
+    elif args.which == "table3":
+        ff = (False, True) if args.ablation else (False,)
+        trials = ex.table3_trials(args.trials or 10, args.seed, ff, args.duration or 400.0)
+    elif args.which == "sweep":
+        if not args.param or not args.values:
+            raise ValueError("sweep needs --param NAME and --values V1,V2,...")
+        parameter = args.param
+        named = (args.sizes or "n_min,n_max,20").split(",")
+        sizes = [s if s.startswith("n_") else int(s) for s in named]
+        values = [_value(v) for v in args.values.split(",")]
+        trials = ex.sweep_trials(
+            parameter, values, objects, sizes, args.trials or 5, args.seed, args.duration or 600.0
+        )
+        out = Path(args.out or Path("results") / f"sweep-{parameter}")
+    else:  # report: tables and figures again from what the results file holds
+        rows = ex.load_results(out / "results.jsonl")
+        experiment = rows[0]["experiment"] if rows else ""
+        if experiment.startswith("sweep-"):
+            parameter = experiment.removeprefix("sweep-")
+        for path in write_outputs(experiment.split("-")[0], rows, out, parameter):
+            print(path)
+        return 0
+    print(f"{len(trials)} trials -> {out / 'results.jsonl'}", flush=True)
+    try:
+        rows = ex.run_batch(trials, out, args.workers, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print("interrupted: finished trials are kept; run the same command to resume")
+        return 130
+    for path in write_outputs(args.which, rows, out, parameter):
+        print(path)
+    print((out / "table.md").read_text())
+    return 0
+
+
 def _up(args: argparse.Namespace) -> int:
     from swarm.launcher import launch
 
@@ -242,6 +298,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--trace", help="write the per-tick trace (JSON) here")
     p.add_argument("--no-laser", action="store_true", help="skip the laser (unused by the caging)")
     p.set_defaults(handler=_run)
+
+    p = sub.add_parser("experiment", help="run the paper's experiments (E1-E3) as batches")
+    p.add_argument("which", choices=["table2", "table3", "sweep", "report"])
+    p.add_argument("--out", help="results folder (default results/<experiment>)")
+    p.add_argument("--workers", type=int, help="parallel trials (default: every core)")
+    p.add_argument("--seed", type=int, default=1, help="base seed of the batch")
+    p.add_argument("--duration", type=float, help="simulated timeout per trial (s)")
+    p.add_argument("--objects", default="torus,L")
+    p.add_argument("--sizes", help="table2: team sizes (default n_min..20); sweep: n_min,n_max,20")
+    p.add_argument("--per-band", type=int, help="table2: trials per band instead of the paper's")
+    p.add_argument("--trials", type=int, help="trials per cell (table3: 10, sweep: 5)")
+    p.add_argument("--ablation", action="store_true", help="table3: also with ċ feed-forward")
+    p.add_argument("--param", help="sweep: controller parameter")
+    p.add_argument("--values", help="sweep: comma-separated values")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--log-level", default="WARNING")
+    p.set_defaults(handler=_experiment)
 
     p = sub.add_parser("up", help="launch router, world, supervisor and N agents")
     _common(p)

@@ -229,13 +229,10 @@ class World:
         h = cfg.dt / cfg.substeps
         spec = cfg.robot
         for _ in range(cfg.substeps):
+            dv_max, dw_max = spec.accel_max * h, spec.alpha_max * h
             for r in self.robots.values():
-                r.v_act += float(
-                    np.clip(r.v_cmd - r.v_act, -spec.accel_max * h, spec.accel_max * h)
-                )
-                r.w_act += float(
-                    np.clip(r.w_cmd - r.w_act, -spec.alpha_max * h, spec.alpha_max * h)
-                )
+                r.v_act += min(max(r.v_cmd - r.v_act, -dv_max), dv_max)  # acceleration limits
+                r.w_act += min(max(r.w_cmd - r.w_act, -dw_max), dw_max)
                 heading = r.body.angle
                 r.control.velocity = (r.v_act * math.cos(heading), r.v_act * math.sin(heading))
                 r.control.angular_velocity = r.w_act

@@ -1,0 +1,295 @@
+"""Experiment batches (EXPERIMENTS.md E1–E3): trials, parallel runs, resumable results files.
+
+A batch is a list of `Trial`s, each a full `Scenario` run by the in-process runner (the real agent,
+world and supervisor code, in lockstep). Finished trials are appended to `results.jsonl` one run
+report per line as they complete, so an interrupted batch resumes where it stopped and loses
+nothing. Tables and figures are made from that file (`swarm/results.py`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import multiprocessing
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Iterable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from swarm.scenario import Scenario
+
+N_TOP = 20  # the paper's largest team
+
+# Table II's bands and the paper's trial counts per band (EXPERIMENTS.md, E1).
+PAPER_TRIALS = {
+    ("torus", "small"): 63,
+    ("torus", "large"): 40,
+    ("L", "small"): 70,
+    ("L", "large"): 80,
+}
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One run of a batch: a scenario plus the labels it is tabulated by."""
+
+    experiment: str
+    scenario: dict[str, Any]
+    labels: dict[str, Any] = field(default_factory=dict)
+    trace: bool = False  # keep the per-tick trace (for figures)
+
+    @property
+    def id(self) -> str:
+        """Stable over re-runs of the same batch, different for any change of the scenario."""
+        digest = hashlib.sha1(json.dumps(self.scenario, sort_keys=True).encode()).hexdigest()[:8]
+        tag = "-".join(f"{k}{v}" for k, v in self.labels.items() if k != "band")
+        return f"{self.experiment}-{tag}-s{self.scenario['seed']}-{digest}"
+
+
+def team_sizes(obj: str, controller: dict[str, Any] | None = None) -> tuple[int, int]:
+    """(n_min, n_max) of an object's cage (eqs 15–16 with the configured rules)."""
+    cage = Scenario(object=obj, controller=dict(controller or {})).cage()
+    return cage.n_min, cage.n_max
+
+
+def table2_trials(
+    objects: Iterable[str] = ("torus", "L"),
+    sizes: Iterable[int] | None = None,
+    per_band: dict[tuple[str, str], int] | None = None,
+    seed: int = 1,
+    duration: float = 600.0,
+    controller: dict[str, Any] | None = None,
+) -> list[Trial]:
+    """E1: n from n_min to 20, equal trials per n within a band, at least the paper's count per
+    band; starts, a 2 m waypoint and a 600 s timeout as in EXPERIMENTS.md."""
+    per_band = per_band or PAPER_TRIALS
+    trials = []
+    for obj in objects:
+        n_min, n_max = team_sizes(obj, controller)
+        ns = sorted(sizes) if sizes is not None else list(range(n_min, N_TOP + 1))
+        for band in ("small", "large"):
+            band_ns = [n for n in ns if (n <= n_max) == (band == "small")]
+            if not band_ns:
+                continue
+            per_n = math.ceil(per_band.get((obj, band), 1) / len(band_ns))
+            for n in band_ns:
+                for i in range(per_n):
+                    sc = Scenario(
+                        object=obj,
+                        robots=n,
+                        seed=seed + 1000 * n + i,
+                        clock="lockstep",
+                        trajectory="waypoint",
+                        duration=duration,
+                        controller=dict(controller or {}),
+                    )
+                    labels = {"object": obj, "n": n, "band": band}
+                    trials.append(Trial("table2", sc.as_dict(), labels))
+    return trials
+
+
+def table3_trials(
+    trials: int = 10,
+    seed: int = 1,
+    feedforward: Iterable[bool] = (False,),
+    duration: float = 400.0,
+) -> list[Trial]:
+    """E2: four robots carry the torus along a 3 m line and a 3 m sinusoid at 0.05 m/s; the first
+    trial of each kind keeps its trace for Figs. 11 and 12."""
+    out = []
+    for ff in feedforward:
+        for kind in ("linear", "sinusoidal"):
+            for i in range(trials):
+                sc = Scenario(
+                    object="torus",
+                    robots=4,
+                    seed=seed + i,
+                    clock="lockstep",
+                    trajectory=kind,
+                    speed=0.05,
+                    length=3.0,
+                    amplitude=0.5,
+                    wavelength=3.0,
+                    duration=duration,
+                    controller={"feedforward": True} if ff else {},
+                )
+                labels = {"trajectory": kind, "feedforward": ff}
+                out.append(Trial("table3", sc.as_dict(), labels, trace=i == 0))
+    return out
+
+
+def sweep_trials(
+    parameter: str,
+    values: Iterable[Any],
+    objects: Iterable[str] = ("torus", "L"),
+    sizes: Iterable[str | int] = ("n_min", "n_max", N_TOP),
+    trials: int = 5,
+    seed: int = 1,
+    duration: float = 600.0,
+    base: dict[str, Any] | None = None,
+) -> list[Trial]:
+    """E3: Table II's setup at a few team sizes for each value of one controller parameter."""
+    out = []
+    for value in values:
+        controller = {**(base or {}), parameter: value}
+        for obj in objects:
+            n_min, n_max = team_sizes(obj, controller)
+            named = {"n_min": n_min, "n_max": n_max}
+            for size in sizes:
+                n = named[size] if isinstance(size, str) else int(size)
+                for i in range(trials):
+                    sc = Scenario(
+                        object=obj,
+                        robots=n,
+                        seed=seed + 1000 * n + i,
+                        clock="lockstep",
+                        trajectory="waypoint",
+                        duration=duration,
+                        controller=controller,
+                    )
+                    labels = {parameter: value, "object": obj, "n": n}
+                    out.append(Trial(f"sweep-{parameter}", sc.as_dict(), labels))
+    return out
+
+
+# --- running -------------------------------------------------------------------------------------
+
+
+def run_trial(trial: Trial, traces: Path | None = None) -> dict[str, Any]:
+    """Run one trial in this process; its run report plus the trial's id and labels."""
+    from swarm.inprocess import run_inprocess
+    from swarm.supervisor import run_report, write_trace
+
+    sc = Scenario(**trial.scenario)
+    results, trace = run_inprocess(sc, trace=trial.trace, scans=False)
+    if trace is not None and traces is not None:
+        write_trace(traces / f"{trial.id}.json", trace)
+    return {
+        "id": trial.id,
+        "experiment": trial.experiment,
+        "labels": trial.labels,
+        **run_report(sc, results),
+    }
+
+
+def load_results(path: Path) -> list[dict[str, Any]]:
+    """The run reports in a results file; a torn last line (killed mid-write) is skipped."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def _append(path: Path, row: dict[str, Any]) -> None:
+    with path.open("a") as f:
+        f.write(json.dumps(row, default=str) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def machine() -> dict[str, Any]:
+    """Where a batch ran (every figure says which machine it came from)."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return {
+        "host": platform.node(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "commit": commit,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+    }
+
+
+def run_batch(
+    trials: list[Trial],
+    folder: Path,
+    workers: int | None = None,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Run every trial not yet in FOLDER/results.jsonl, `workers` at a time; returns all rows.
+
+    Each finished trial is appended as it completes; a second call with the same trials only
+    runs what is missing (resume). Batch wall times go to FOLDER/batches.jsonl.
+    """
+    from tqdm import tqdm
+
+    folder.mkdir(parents=True, exist_ok=True)
+    results = folder / "results.jsonl"
+    traces = folder / "traces"
+    traces.mkdir(exist_ok=True)
+    wanted = {t.id for t in trials}
+    done = {row["id"] for row in load_results(results)}
+    todo = [t for t in trials if t.id not in done]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    t0 = time.monotonic()
+    bar = tqdm(
+        total=len(trials),
+        initial=len(trials) - len(todo),
+        desc=trials[0].experiment if trials else "batch",
+        unit="trial",
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    failures = 0
+    ok = sum(1 for r in load_results(results) if r["id"] in wanted and r["success"])
+    # Spawned workers: no state (or Zenoh runtime) inherited from this process (STACK.md, fork).
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pending: dict[Future[dict[str, Any]], Trial] = {}
+        queue = list(reversed(todo))
+        try:
+            while queue or pending:
+                while queue and len(pending) < workers:
+                    trial = queue.pop()
+                    pending[pool.submit(run_trial, trial, traces)] = trial
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    trial = pending.pop(fut)
+                    try:
+                        row = fut.result()
+                    except Exception as exc:  # a crashed trial is reported, not lost silently
+                        failures += 1
+                        print(f"trial {trial.id} crashed: {exc!r}", file=sys.stderr)
+                        continue
+                    _append(results, row)
+                    ok += bool(row["success"])
+                    bar.update(1)
+                    bar.set_postfix(ok=ok)
+        except KeyboardInterrupt:
+            for fut in pending:
+                fut.cancel()
+            pool.shutdown(wait=False, cancel_futures=True)
+            bar.close()
+            raise
+    bar.close()
+    _append(
+        folder / "batches.jsonl",
+        {
+            "experiment": trials[0].experiment if trials else "",
+            "trials": len(trials),
+            "ran": len(todo) - failures,
+            "crashed": failures,
+            "workers": workers,
+            "wall_time": time.monotonic() - t0,
+            "machine": machine(),
+        },
+    )
+    return [r for r in load_results(results) if r["id"] in wanted]

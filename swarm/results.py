@@ -1,0 +1,263 @@
+"""Tables and figures from a batch's results file: Table II and III in the paper's format, with
+Wilson intervals, and the figures (success vs team size, Fig. 11 paths, Fig. 12 robot paths)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import statistics
+from collections import defaultdict
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+from scipy.stats import binomtest
+
+Row = dict[str, Any]
+
+PAPER_TABLE2 = {
+    ("torus", "small"): 1.00,
+    ("torus", "large"): 0.90,
+    ("L", "small"): 1.00,
+    ("L", "large"): 0.95,
+}
+PAPER_TABLE3 = {"linear": 0.33, "sinusoidal": 0.38}
+MODE_COLOURS = {0: "#9e9e9e", 1: "#1f77b4", 2: "#2ca02c", -1: "#d62728"}
+MODE_NAMES = {0: "APPROACH", 1: "SURROUND", 2: "TRANSPORT"}
+
+
+def wilson(successes: int, trials: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate."""
+    if trials == 0:
+        return (0.0, 1.0)
+    ci = binomtest(successes, trials).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def _median(rows: Iterable[Row], key: str) -> str:
+    vals = [r[key] for r in rows if r.get(key) is not None]
+    return f"{statistics.median(vals):.1f}" if vals else "–"
+
+
+def _mean_sd(rows: Iterable[Row], key: str, digits: int = 3) -> str:
+    vals = [r[key] for r in rows if r.get(key) is not None]
+    if not vals:
+        return "–"
+    sd = statistics.stdev(vals) if len(vals) > 1 else 0.0
+    return f"{statistics.fmean(vals):.{digits}f} ± {sd:.{digits}f}"
+
+
+def _group(rows: Iterable[Row], key: Callable[[Row], Any]) -> dict[Any, list[Row]]:
+    out: dict[Any, list[Row]] = defaultdict(list)
+    for r in rows:
+        out[key(r)].append(r)
+    return dict(out)
+
+
+def _rate(rows: list[Row]) -> str:
+    k, n = sum(bool(r["success"]) for r in rows), len(rows)
+    lo, hi = wilson(k, n)
+    return f"{k}/{n} | {100 * k / n:.0f} % | {100 * lo:.0f}–{100 * hi:.0f} %"
+
+
+def table2_markdown(rows: list[Row]) -> str:
+    """Table II: success per object and band (n ≤ n_max, n > n_max), plus a per-n breakdown."""
+    lines = [
+        "| object | band | n | trials | success | rate | Wilson 95 % | paper | t closure (s) "
+        "| t all TRANSPORT (s) | t success (s) | regressions | overlap ticks | escapes |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (obj, band), group in sorted(
+        _group(rows, lambda r: (r["labels"]["object"], r["labels"]["band"])).items()
+    ):
+        ns = sorted({r["labels"]["n"] for r in group})
+        label = "n ≤ n_max" if band == "small" else "n > n_max"
+        paper = PAPER_TABLE2.get((obj, band))
+        lines.append(
+            f"| {obj} | {label} | {ns[0]}–{ns[-1]} | {len(group)} "
+            f"| {_rate(group)} | {'–' if paper is None else f'{100 * paper:.0f} %'} "
+            f"| {_median(group, 't_first_closure')} | {_median(group, 't_all_transport')} "
+            f"| {_median(group, 't_success')} | {_mean_sd(group, 'mode_regressions', 1)} "
+            f"| {sum(r['overlaps'] for r in group)} | {sum(bool(r['escaped']) for r in group)} |"
+        )
+    lines += [
+        "",
+        "Per team size (medians over the trials; times in simulated seconds from the start):",
+        "",
+        "| object | n | trials | success | rate | Wilson 95 % | t closure | t success |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (obj, n), group in sorted(
+        _group(rows, lambda r: (r["labels"]["object"], r["labels"]["n"])).items()
+    ):
+        lines.append(
+            f"| {obj} | {n} | {len(group)} | {_rate(group)} "
+            f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def table3_markdown(rows: list[Row]) -> str:
+    """Table III: four robots on the torus along two trajectories; errors over TRANSPORT."""
+    lines = [
+        "| trajectory | ċ feed-forward | trials | success | rate | Wilson 95 % | MSE (m²) "
+        "| RMSE (m) | mean error (m) | cross-track RMS (m) | t closure (s) | t success (s) "
+        "| paper 'MSE (m)' |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    key = lambda r: (r["labels"]["trajectory"], r["labels"].get("feedforward", False))  # noqa: E731
+    for (kind, ff), group in sorted(_group(rows, key).items()):
+        lines.append(
+            f"| {kind} | {'on' if ff else 'off'} | {len(group)} | {_rate(group)} "
+            f"| {_mean_sd(group, 'mse', 4)} | {_mean_sd(group, 'rmse')} "
+            f"| {_mean_sd(group, 'mean_error')} | {_mean_sd(group, 'crosstrack_rms')} "
+            f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
+            f"| {PAPER_TABLE3.get(kind, '–')} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def sweep_markdown(rows: list[Row], parameter: str) -> str:
+    """E3: success per parameter value, object and team size."""
+    lines = [
+        f"| {parameter} | object | n | trials | success | rate | Wilson 95 % | t closure "
+        "| t success | regressions | overlap ticks |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    key = lambda r: (str(r["labels"][parameter]), r["labels"]["object"], r["labels"]["n"])  # noqa: E731
+    for (value, obj, n), group in sorted(_group(rows, key).items()):
+        lines.append(
+            f"| {value} | {obj} | {n} | {len(group)} | {_rate(group)} "
+            f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
+            f"| {_mean_sd(group, 'mode_regressions', 1)} | {sum(r['overlaps'] for r in group)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+# --- figures -------------------------------------------------------------------------------------
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_success_vs_n(rows: list[Row], path: Path) -> None:
+    """Success rate (with Wilson intervals) against team size, one curve per object."""
+    from swarm.experiments import team_sizes
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for obj, group in sorted(_group(rows, lambda r: r["labels"]["object"]).items()):
+        by_n = sorted(_group(group, lambda r: r["labels"]["n"]).items())
+        ns = [n for n, _ in by_n]
+        k = [sum(bool(r["success"]) for r in g) for _, g in by_n]
+        t = [len(g) for _, g in by_n]
+        rate = [a / b for a, b in zip(k, t, strict=True)]
+        ci = [wilson(a, b) for a, b in zip(k, t, strict=True)]
+        err = [
+            [r - lo for r, (lo, _) in zip(rate, ci, strict=True)],
+            [hi - r for r, (_, hi) in zip(rate, ci, strict=True)],
+        ]
+        line = ax.errorbar(ns, rate, yerr=err, marker="o", capsize=3, label=obj)
+        ax.axvline(team_sizes(obj)[1] + 0.5, color=line[0].get_color(), ls=":", lw=1)
+    ax.set_xlabel("team size n (dotted: n_max)")
+    ax.set_ylabel("success rate (95 % Wilson)")
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def load_trace(path: Path) -> list[dict[str, Any]]:
+    return json.loads(path.read_text())
+
+
+def plot_object_paths(traces: dict[str, list[dict[str, Any]]], path: Path) -> None:
+    """Fig. 11: the object's reference against its actual path, one panel per trajectory."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(traces), figsize=(6 * len(traces), 4), squeeze=False)
+    for ax, (name, trace) in zip(axes[0], sorted(traces.items()), strict=True):
+        ref = [row["reference"] for row in trace if row["reference"] is not None]
+        obj = [row["object"][:2] for row in trace]
+        ax.plot([p[0] for p in obj], [p[1] for p in obj], color="#d62728", label="object (actual)")
+        if ref:
+            ax.plot([p[0] for p in ref], [p[1] for p in ref], "k--", lw=1, label="reference c(t)")
+        ax.set_title(name)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_robot_paths(trace: list[dict[str, Any]], path: Path, title: str = "") -> None:
+    """Fig. 12: every robot's path, coloured by its mode, and the object's path."""
+    plt = _pyplot()
+    from matplotlib.collections import LineCollection
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    robots = sorted({k for row in trace for k in row["robots"]})
+    for key in robots:
+        pts = [
+            (row["robots"][key][0], row["robots"][key][1], row["robots"][key][2])
+            for row in trace
+            if key in row["robots"]
+        ]
+        segs = [[(a[0], a[1]), (b[0], b[1])] for a, b in itertools.pairwise(pts)]
+        colours = [MODE_COLOURS.get(int(b[2]), "k") for b in pts[1:]]
+        ax.add_collection(LineCollection(segs, colors=colours, linewidths=1.2))
+        ax.plot(pts[0][0], pts[0][1], "o", color="k", ms=3)
+    obj = [row["object"][:2] for row in trace]
+    ax.plot([p[0] for p in obj], [p[1] for p in obj], color="#d62728", lw=2, label="object")
+    for mode, name in MODE_NAMES.items():
+        ax.plot([], [], color=MODE_COLOURS[mode], label=name)
+    ax.autoscale()
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_title(title or "robot paths by mode")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_outputs(
+    experiment: str, rows: list[Row], folder: Path, parameter: str | None = None
+) -> list[Path]:
+    """The table (table.md) and figures of a batch, in FOLDER; returns what was written."""
+    written = []
+    if experiment == "table2":
+        (folder / "table.md").write_text(table2_markdown(rows))
+        plot_success_vs_n(rows, folder / "success_vs_n.png")
+        written += [folder / "table.md", folder / "success_vs_n.png"]
+    elif experiment == "table3":
+        (folder / "table.md").write_text(table3_markdown(rows))
+        written.append(folder / "table.md")
+        traces = {}
+        for r in rows:
+            trace_path = folder / "traces" / f"{r['id']}.json"
+            if trace_path.exists() and not r["labels"].get("feedforward"):
+                traces[r["labels"]["trajectory"]] = load_trace(trace_path)
+        if traces:
+            plot_object_paths(traces, folder / "fig11_object_paths.png")
+            written.append(folder / "fig11_object_paths.png")
+            kind = "linear" if "linear" in traces else next(iter(traces))
+            plot_robot_paths(
+                traces[kind], folder / "fig12_robot_paths.png", f"4 robots, torus, {kind}"
+            )
+            written.append(folder / "fig12_robot_paths.png")
+    else:
+        assert parameter is not None
+        (folder / "table.md").write_text(sweep_markdown(rows, parameter))
+        written.append(folder / "table.md")
+    return written
