@@ -18,7 +18,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -179,6 +178,17 @@ def run_trial(trial: Trial, traces: Path | None = None) -> dict[str, Any]:
     }
 
 
+def _guarded_trial(
+    job: tuple[Trial, Path | None],
+) -> tuple[Trial, dict[str, Any] | None, str]:
+    """A worker's call: a crashed trial comes back as an error instead of ending the batch."""
+    trial, traces = job
+    try:
+        return trial, run_trial(trial, traces), ""
+    except Exception as exc:
+        return trial, None, repr(exc)
+
+
 def load_results(path: Path) -> list[dict[str, Any]]:
     """The run reports in a results file; a torn last line (killed mid-write) is skipped."""
     if not path.exists():
@@ -251,35 +261,22 @@ def run_batch(
     failures = 0
     ok = sum(1 for r in load_results(results) if r["id"] in wanted and r["success"])
     # Spawned workers: no state (or Zenoh runtime) inherited from this process (STACK.md, fork).
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        pending: dict[Future[dict[str, Any]], Trial] = {}
-        queue = list(reversed(todo))
+    # Leaving the `with` terminates them, so Ctrl-C stops a batch at once; finished trials stay.
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
         try:
-            while queue or pending:
-                while queue and len(pending) < workers:
-                    trial = queue.pop()
-                    pending[pool.submit(run_trial, trial, traces)] = trial
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    trial = pending.pop(fut)
-                    try:
-                        row = fut.result()
-                    except Exception as exc:  # a crashed trial is reported, not lost silently
-                        failures += 1
-                        print(f"trial {trial.id} crashed: {exc!r}", file=sys.stderr)
-                        continue
-                    _append(results, row)
-                    ok += bool(row["success"])
-                    bar.update(1)
-                    bar.set_postfix(ok=ok)
-        except KeyboardInterrupt:
-            for fut in pending:
-                fut.cancel()
-            pool.shutdown(wait=False, cancel_futures=True)
+            for trial, row, error in pool.imap_unordered(
+                _guarded_trial, [(t, traces) for t in todo]
+            ):
+                if row is None:
+                    failures += 1
+                    print(f"trial {trial.id} crashed: {error}", file=sys.stderr)
+                    continue
+                _append(results, row)
+                ok += bool(row["success"])
+                bar.update(1)
+                bar.set_postfix(ok=ok)
+        finally:
             bar.close()
-            raise
-    bar.close()
     _append(
         folder / "batches.jsonl",
         {

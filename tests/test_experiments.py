@@ -1,0 +1,113 @@
+"""The experiment pipeline end to end: trials, parallel batch, resume after an interruption,
+tables and figures. (The batches themselves are long; here each runs a couple of short trials.)"""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from swarm import experiments as ex
+from swarm.results import table2_markdown, wilson
+
+
+def test_wilson_interval_matches_known_values():
+    lo, hi = wilson(10, 10)
+    assert lo == pytest.approx(0.7225, abs=1e-3) and hi == pytest.approx(1.0)
+    lo, hi = wilson(9, 10)
+    assert lo == pytest.approx(0.5958, abs=1e-3) and hi == pytest.approx(0.9821, abs=1e-3)
+
+
+def test_table2_batch_has_at_least_the_papers_trials_per_band():
+    trials = ex.table2_trials()
+    counts: dict[tuple[str, str], int] = {}
+    for t in trials:
+        key = (t.labels["object"], t.labels["band"])
+        counts[key] = counts.get(key, 0) + 1
+    for band, paper in ex.PAPER_TRIALS.items():
+        assert counts[band] >= paper, band
+    assert len(trials) >= 253
+    assert {t.labels["n"] for t in trials if t.labels["object"] == "torus"} == set(range(5, 21))
+    assert {t.labels["n"] for t in trials if t.labels["object"] == "L"} == set(range(7, 21))
+    ids = [t.id for t in trials]
+    assert len(set(ids)) == len(ids)
+    assert ids == [t.id for t in ex.table2_trials()]  # stable: resume finds them again
+    assert (
+        len({t.scenario["seed"] for t in trials if t.labels["object"] == "torus"})
+        == counts[("torus", "small")] + counts[("torus", "large")]
+    )
+
+
+def test_a_changed_parameter_is_a_different_trial():
+    a = ex.table2_trials(["torus"], [5], {("torus", "small"): 1})
+    b = ex.table2_trials(["torus"], [5], {("torus", "small"): 1}, controller={"d_near": 0.5})
+    assert a[0].id != b[0].id
+
+
+def _experiment(out, *extra: str) -> list[str]:
+    return [
+        *(sys.executable, "-m", "swarm", "experiment", "table2", "--objects", "torus"),
+        *("--sizes", "5,13", "--per-band", "2", "--duration", "12", "--workers", "2"),
+        *("--out", str(out), "--no-progress", *extra),
+    ]
+
+
+@pytest.mark.timeout(240)
+def test_table2_smoke_run_resumes_after_interruption(tmp_path):
+    out = tmp_path / "t2"
+    results = out / "results.jsonl"
+    proc = subprocess.Popen(_experiment(out), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not (
+            results.exists() and results.read_text().count("\n") >= 1
+        ):
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    first = ex.load_results(results)
+    assert 1 <= len(first) < 4, "interrupted after the first trial, before the last"
+
+    done = subprocess.run(_experiment(out), capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = ex.load_results(results)
+    assert len(rows) == 4 and len({r["id"] for r in rows}) == 4
+    assert {r["id"] for r in first} <= {r["id"] for r in rows}  # nothing lost, nothing redone
+    for r in rows:
+        assert r["runner"] == "inprocess" and r["scenario"]["duration"] == 12
+        assert r["controller"]["length_unit"] > 0 and "seed" in r
+    table = (out / "table.md").read_text()
+    assert (
+        "| torus | n ≤ n_max | 5–5 | 2 |" in table and "| torus | n > n_max | 13–13 | 2 |" in table
+    )
+    assert table == table2_markdown(rows)
+    assert (out / "success_vs_n.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    batches = [json.loads(line) for line in (out / "batches.jsonl").read_text().splitlines()]
+    assert batches[-1]["ran"] == 4 - len(first) and batches[-1]["machine"]["cpus"] >= 1
+
+
+@pytest.mark.timeout(180)
+def test_table3_smoke_writes_table_and_figures(tmp_path):
+    out = tmp_path / "t3"
+    done = subprocess.run(
+        [
+            *(sys.executable, "-m", "swarm", "experiment", "table3", "--trials", "1"),
+            *("--duration", "45", "--out", str(out), "--no-progress"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=170,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = ex.load_results(out / "results.jsonl")
+    assert sorted(r["labels"]["trajectory"] for r in rows) == ["linear", "sinusoidal"]
+    assert all(r["mse"] is not None for r in rows), "45 s reach TRANSPORT: errors are measured"
+    assert "| linear | off | 1 |" in (out / "table.md").read_text()
+    for fig in ("fig11_object_paths.png", "fig12_robot_paths.png"):
+        assert (out / fig).read_bytes()[:4] == b"\x89PNG"
