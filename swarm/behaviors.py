@@ -87,16 +87,23 @@ class ControllerParams:
     # [A10] i+/i-: "same_sign" (nearest the object on each side), "literal" (eqs 19-20 as
     # printed), or "tangent" (most directly ahead / behind).
     adjacent_rule: Literal["same_sign", "literal", "tangent"] = "same_sign"
+    # [A4] the element radius r_i of the pair terms (eqs 6-7), the contact guard and the quorum
+    # gap: "r+l" (every point of the robot lies within r + l of P), or "r" (the fender; P-to-P
+    # distance equals axle-to-axle distance for robots heading along the ring, and only with r
+    # does the ring hold the n_max = floor(π r_cage / r) robots of eq 16).
+    element_radius_rule: Literal["r+l", "r"] = "r+l"
     # Cage radius: eq 3 with D_max/2 ("eq3"), or with the minimum enclosing radius when that is
     # larger ("enclosing"; identical for the torus and the L).
     cage_radius_rule: Literal["enclosing", "eq3"] = "enclosing"
     # Deviation (off in fidelity runs): add the reference velocity c-dot in TRANSPORT.
     feedforward: bool = False
-    # Robustness measure (named, on by default, reported): remove from u any component towards a
-    # neighbour closer than r_i + r_j + contact_guard_distance. Eqs 12-13 alone let a robot squeezed
-    # between a leader and a follower push into the follower (+1/(d²-D²) outweighs -1/(d⁴-D⁴)).
+    # Robustness measure (named, on by default, reported): keep u from closing on a neighbour
+    # nearer than r_i + r_j + contact_guard_distance. Eqs 12-13 alone let a robot squeezed between
+    # a leader and a follower push into the follower (+1/(d²-D²) outweighs -1/(d⁴-D⁴)).
+    # "stop": zero u; "project": the nearest u that closes on none of them (a safety filter).
     contact_guard: bool = True
     contact_guard_distance: float = 0.02
+    contact_guard_rule: Literal["stop", "project"] = "stop"
 
     def __post_init__(self) -> None:
         positive = (
@@ -141,6 +148,8 @@ class ControllerParams:
             "n_min_rule": ("eq15", "chord"),
             "adjacent_rule": ("same_sign", "literal", "tangent"),
             "cage_radius_rule": ("enclosing", "eq3"),
+            "element_radius_rule": ("r+l", "r"),
+            "contact_guard_rule": ("stop", "project"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -150,8 +159,8 @@ class ControllerParams:
 
     @property
     def element_radius(self) -> float:
-        """[A4] r_i = r + l: every point of the robot lies within r + l of P."""
-        return self.robot_radius + self.offset
+        """[A4] r_i: r + l (every point of the robot lies within r + l of P) or r."""
+        return self.robot_radius + (self.offset if self.element_radius_rule == "r+l" else 0.0)
 
     def gain(self, mode: Mode) -> float:
         """K_N for a mode (eq 14; §III-B, III-C)."""
@@ -409,15 +418,19 @@ def control_velocity(
     if params.feedforward and c_dot is not None:
         u = u + _finite_point(c_dot, "c_dot")
     if params.contact_guard:
-        u = contact_guard(u, q_i, q_nbrs, 2 * params.element_radius + params.contact_guard_distance)
+        distance = 2 * params.element_radius + params.contact_guard_distance
+        u = contact_guard(u, q_i, q_nbrs, distance, params.contact_guard_rule)
     return u
 
 
-def contact_guard(u: Array, q_i: Array, q_nbrs: Array, distance: float) -> Array:
-    """Stop a robot whose u would close the distance to a neighbour nearer than `distance`.
+def contact_guard(
+    u: Array, q_i: Array, q_nbrs: Array, distance: float, rule: str = "stop"
+) -> Array:
+    """Keep u from closing the distance to any neighbour nearer than `distance`.
 
-    Stopping (rather than sliding along the neighbour) keeps the guard from inventing motion the
-    fields did not ask for, e.g. into the cage.
+    "stop" zeroes u (it never invents motion the fields did not ask for, e.g. into the cage).
+    "project" returns the u' nearest to u with u'·e_j ≤ 0 for every such neighbour's direction
+    e_j (the exact minimum-norm correction for one or two active constraints; zero if none fits).
     """
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
     if len(q_nbrs) == 0:
@@ -425,9 +438,35 @@ def contact_guard(u: Array, q_i: Array, q_nbrs: Array, distance: float) -> Array
     rel = q_nbrs - q_i
     dist2 = (rel * rel).sum(axis=1)
     close = dist2 < distance * distance
-    if close.any() and ((rel[close] @ u) > 0).any():
+    if not close.any():
+        return u
+    e = rel[close] / np.sqrt(dist2[close])[:, None]
+    if not ((e @ u) > 0).any():
+        return u
+    if rule == "stop":
         return np.zeros(2)
-    return u
+    # Candidates: u projected off each single constraint and off each pair; keep the nearest
+    # feasible one (in 2-D the optimum has at most two active constraints).
+    candidates = [u - max(0.0, float(ej @ u)) * ej for ej in e]
+    for a in range(len(e)):
+        for b in range(a + 1, len(e)):
+            candidates.append(_project_pair(u, e[a], e[b]))
+    best = np.zeros(2)
+    best_cost = float(u @ u)
+    for cand in candidates:
+        if cand is None or ((e @ cand) > 1e-12).any():
+            continue
+        cost = float((cand - u) @ (cand - u))
+        if cost < best_cost:
+            best, best_cost = cand, cost
+    return best
+
+
+def _project_pair(u: Array, e1: Array, e2: Array) -> Array | None:
+    """u projected onto {x : x·e1 = 0, x·e2 = 0}: zero unless e1 ∥ e2, then off their line."""
+    if abs(e1[0] * e2[1] - e1[1] * e2[0]) > 1e-9:
+        return np.zeros(2)
+    return u - float(e1 @ u) * e1
 
 
 def saturate(u: Array, limit: float) -> Array:

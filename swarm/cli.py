@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
 import uuid
 from collections.abc import Callable, Sequence
@@ -227,6 +228,13 @@ def _experiment(args: argparse.Namespace) -> int:
             print(path)
         return 0
     print(f"{len(trials)} trials -> {out / 'results.jsonl'}", flush=True)
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    # SIGTERM too (and SIGINT even where a background shell ignored it): stop and keep results.
+    signal.signal(signal.SIGTERM, interrupt)
+    signal.signal(signal.SIGINT, interrupt)
     try:
         rows = ex.run_batch(trials, out, args.workers, progress=not args.no_progress)
     except KeyboardInterrupt:

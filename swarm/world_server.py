@@ -433,7 +433,7 @@ def build_world(sc: Scenario, arena: float | None = None) -> tuple[World, list[P
         sc.spawn_inner,
         sc.spawn_outer,
         sc.seed,
-        sc.params().element_radius,
+        sc.params().robot_radius + sc.params().offset,  # E1: 2(r + l) + 0.1 m apart
     )
     return world, spawn
 

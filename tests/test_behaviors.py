@@ -482,3 +482,46 @@ def test_without_the_contact_guard_a_crowded_team_overlaps():
     start = 2.0 * np.c_[np.cos(angles), np.sin(angles)]
     _, gap = simulate(start, tube_cage(params), params, 12000, dt=0.003)
     assert gap < -0.01
+
+
+def test_projecting_guard_removes_only_the_closing_component():
+    q = np.zeros(2)
+    nbr = np.array([[0.41, 0.0]])  # within 2 r_i + 0.02 = 0.42
+    u = np.array([0.2, 0.1])
+    assert np.allclose(b.contact_guard(u, q, nbr, 0.42, "project"), [0.0, 0.1])
+    assert np.allclose(b.contact_guard(u, q, nbr, 0.42, "stop"), 0.0)
+    away = np.array([-0.2, 0.1])
+    assert np.allclose(b.contact_guard(away, q, nbr, 0.42, "project"), away)
+
+
+def test_projecting_guard_between_two_ring_neighbours_cannot_move_inward():
+    # On a ring, moving inward closes on both neighbours: the nearest safe command is a stop.
+    r, da = 0.58, 0.6
+    q = np.array([r, 0.0])
+    nbrs = r * np.array([[math.cos(da), math.sin(da)], [math.cos(-da), math.sin(-da)]])
+    assert np.allclose(b.contact_guard(np.array([-0.1, 0.0]), q, nbrs, 0.42, "project"), 0.0)
+    out = b.contact_guard(np.array([0.1, 0.05]), q, nbrs, 0.42, "project")
+    assert out[0] > 0 and ((nbrs - q) @ out <= 1e-12).all()
+
+
+@given(
+    st.lists(st.tuples(st.floats(-0.4, 0.4), st.floats(-0.4, 0.4)), min_size=1, max_size=5),
+    st.tuples(st.floats(-1, 1), st.floats(-1, 1)),
+)
+def test_projected_guard_never_closes_on_a_close_neighbour(nbrs, u):
+    nbrs = np.array(nbrs)
+    nbrs = nbrs[np.hypot(*nbrs.T) > 1e-3]
+    u = np.array(u)
+    out = b.contact_guard(u, np.zeros(2), nbrs, 0.42, "project")
+    close = nbrs[np.hypot(*nbrs.T) < 0.42] if len(nbrs) else nbrs
+    assert (close @ out <= 1e-9).all()
+    assert np.hypot(*out) <= np.hypot(*u) + 1e-12  # a filter only ever slows a robot down
+
+
+def test_element_radius_rule_selects_r_plus_l_or_r():
+    assert ControllerParams().element_radius == pytest.approx(0.20)
+    assert ControllerParams(element_radius_rule="r").element_radius == pytest.approx(0.15)
+    with pytest.raises(ValueError, match="element_radius_rule"):
+        ControllerParams(element_radius_rule="r-l")
+    with pytest.raises(ValueError, match="contact_guard_rule"):
+        ControllerParams(contact_guard_rule="slide")
