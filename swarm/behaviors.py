@@ -103,7 +103,7 @@ class ControllerParams:
     # "stop": zero u; "project": the nearest u that closes on none of them (a safety filter).
     contact_guard: bool = True
     contact_guard_distance: float = 0.02
-    contact_guard_rule: Literal["stop", "project"] = "stop"
+    contact_guard_rule: Literal["stop", "project"] = "project"
 
     def __post_init__(self) -> None:
         positive = (

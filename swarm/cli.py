@@ -124,6 +124,7 @@ def _supervisor(args: argparse.Namespace) -> int:
     from swarm.supervisor import (
         Supervisor,
         build_task_parts,
+        goal_correction_for,
         governor_for,
         write_report,
         write_trace,
@@ -145,6 +146,7 @@ def _supervisor(args: argparse.Namespace) -> int:
             autostart=not args.wait_start,
             governor=governor_for(sc),
             trace=bool(args.trace),
+            goal_correction=goal_correction_for(sc),
         )
 
         def report() -> None:

@@ -22,7 +22,7 @@ from swarm.agent import AgentCore
 from swarm.hal.base import MotorLimits
 from swarm.messages import RobotState, Task
 from swarm.scenario import Scenario
-from swarm.supervisor import SupervisorCore, build_task_parts, governor_for
+from swarm.supervisor import SupervisorCore, build_task_parts, goal_correction_for, governor_for
 from swarm.world_server import build_world, sensor_frames
 
 
@@ -67,6 +67,7 @@ def run_inprocess(
         global_closure=sc.global_closure,
         governor=governor_for(sc),
         trace=trace,
+        goal_correction=goal_correction_for(sc),
     )
     sup.start()
     for key, pose in zip(sorted(robots), spawn, strict=True):

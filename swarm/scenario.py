@@ -46,6 +46,7 @@ class Scenario:
     laser_beams: int = 61
     global_closure: bool = False
     reference_governor: bool = True  # supervisor holds c(t) while the object lags (see supervisor)
+    goal_correction: bool = True  # supervisor nudges c at the end until the object is home
     controller: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:

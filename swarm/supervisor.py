@@ -43,6 +43,24 @@ SUCCESS_HOLD_S = 2.0
 DEFAULT_GOVERNOR = (0.6, 0.4, 10.0)  # hold above 0.6 r_cage, resume below 0.4 r_cage or after 10 s
 
 
+@dataclass(frozen=True)
+class GoalCorrection:
+    """Robustness measure (named, switchable, reported): close the loop on the object at the end.
+
+    A cage only bounds the object: the L's reference point can rest up to ≈ 0.4 m off the cage
+    centre towards its hypotenuse, farther than the success radius eps + l. Once the reference has
+    reached the goal and the object has been still for `still_s`, the supervisor moves the
+    robots' reference to goal + offset, offset += gain·(goal − object), |offset| ≤ limit·r_cage,
+    at most every `period_s`. Success and errors are still judged against the nominal goal.
+    """
+
+    gain: float = 1.0
+    limit: float = 0.35
+    still_s: float = 3.0
+    still_m: float = 0.02
+    period_s: float = 8.0
+
+
 @dataclass
 class Metrics:
     """What the run report collects over a run."""
@@ -96,8 +114,15 @@ class SupervisorCore:
         autostart: bool = True,
         governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,
         trace: bool = False,
+        goal_correction: GoalCorrection | None = None,
     ) -> None:
         self.cage, self.offset, self.duration = cage, offset, duration
+        self.goal_correction = goal_correction
+        self._nominal: Trajectory | None = None  # the trajectory judged by, while corrected
+        self._goal_offset = np.zeros(2)
+        self._last_correction = -math.inf
+        self._object_track: list[tuple[float, float, float]] = []
+        self.corrections = 0
         self.global_closure_mode = global_closure
         # Robustness measure (named, switchable, reported): a reference governor that holds c(t)
         # while the object lags it by more than governor[0]·r_cage, resuming below
@@ -161,6 +186,8 @@ class SupervisorCore:
                 new = msgspec.structs.replace(
                     new, origin=(float(c[0]), float(c[1])), t0=self.now, paused=0.0, held_since=None
                 )
+            if self._nominal is not None:  # a corrected end of the old path: judge the new one
+                self._nominal, self._goal_offset = None, np.zeros(2)
             changes["trajectory"] = traj = new
             self._near_goal_since = None
         if msg.flag == "hold" and traj.held_since is None:
@@ -232,19 +259,22 @@ class SupervisorCore:
             else "approach"
         )
         if traj.origin is not None:
-            c, _ = reference(traj, truth.stamp)
+            nominal = self._nominal or traj  # what errors and success are judged against
+            c, _ = reference(nominal, truth.stamp)
             assert c is not None
             err = float(np.hypot(*(obj - c)))
             m.errors.append(err)
             if self.governor is not None:
-                self._govern(err, traj)
+                c_robots, _ = reference(traj, truth.stamp)
+                assert c_robots is not None
+                self._govern(float(np.hypot(*(obj - c_robots))), traj)
                 traj = self.task.trajectory
-            m.crosstrack.append(crosstrack_distance(traj, obj))
+            m.crosstrack.append(crosstrack_distance(nominal, obj))
             if err > 2 * self.cage.radius + 0.5:
                 m.escaped = True
                 self._finish("failure", f"object escaped the cage (error {err:.2f} m)")
                 return
-            goal = final_point(traj)
+            goal = final_point(nominal)
             assert goal is not None
             at_goal = float(np.hypot(*(obj - goal))) <= self.cage.eps + self.offset
             if at_goal:
@@ -255,6 +285,8 @@ class SupervisorCore:
                     return
             else:
                 self._near_goal_since = None
+                if self.goal_correction is not None:
+                    self._correct_goal(obj, goal, nominal, truth.stamp)
         if elapsed > self.duration:
             self._finish("failure", f"timeout after {self.duration:.0f} s")
 
@@ -273,6 +305,56 @@ class SupervisorCore:
                     for r in truth.robots
                 },
             }
+        )
+
+    def _correct_goal(
+        self, obj: np.ndarray, goal: np.ndarray, nominal: Trajectory, now: float
+    ) -> None:
+        """`GoalCorrection`: nudge the robots' reference so the cage pushes the object home."""
+        gc = self.goal_correction
+        assert gc is not None
+        track = self._object_track
+        track.append((now, float(obj[0]), float(obj[1])))
+        while track and track[0][0] < now - gc.still_s:
+            track.pop(0)
+        c_nominal, _ = reference(nominal, now)
+        finished = c_nominal is not None and float(np.hypot(*(c_nominal - goal))) < 1e-9
+        if (
+            not finished
+            or nominal.held_since is not None
+            or now - self._last_correction < gc.period_s
+        ):
+            return
+        span = np.ptp(np.array([(x, y) for _, x, y in track]), axis=0)
+        if now - track[0][0] < gc.still_s - 0.1 or float(np.hypot(*span)) > gc.still_m:
+            return  # still moving, or not watched long enough
+        offset = self._goal_offset + gc.gain * (goal - obj)
+        limit = gc.limit * self.cage.radius
+        size = float(np.hypot(*offset))
+        if size > limit:
+            offset *= limit / size
+        self._goal_offset = offset
+        self._last_correction = now
+        self._nominal = nominal
+        c_now, _ = reference(self.task.trajectory, now)
+        assert c_now is not None
+        target = goal + offset
+        self.corrections += 1
+        log.info(
+            "goal correction %d: object %.3f m from the goal; reference to goal + (%.3f, %.3f)",
+            self.corrections,
+            float(np.hypot(*(goal - obj))),
+            float(offset[0]),
+            float(offset[1]),
+        )
+        self._broadcast(
+            trajectory=Trajectory(
+                kind="waypoint",
+                speed=nominal.speed,
+                goal=(float(target[0]), float(target[1])),
+                origin=(float(c_now[0]), float(c_now[1])),
+                t0=now,
+            )
         )
 
     def _govern(self, err: float, traj: Trajectory) -> None:
@@ -330,6 +412,7 @@ class SupervisorCore:
             if self.t_start is not None
             else 0.0,
             "wall_time": time.monotonic() - self._wall_start,
+            "goal_corrections": self.corrections,
         }
 
 
@@ -350,9 +433,19 @@ class Supervisor(SupervisorCore):
         autostart: bool = True,
         governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,
         trace: bool = False,
+        goal_correction: GoalCorrection | None = None,
     ) -> None:
         super().__init__(
-            obj, trajectory, cage, offset, duration, global_closure, autostart, governor, trace
+            obj,
+            trajectory,
+            cage,
+            offset,
+            duration,
+            global_closure,
+            autostart,
+            governor,
+            trace,
+            goal_correction,
         )
         self.session, self.keys = session, keys
         self.truth_inbox = bus.Inbox(WorldTruth, "supervisor")
@@ -575,6 +668,11 @@ class Supervisor(SupervisorCore):
 def governor_for(sc: Any) -> tuple[float, float, float] | None:
     """The reference governor a scenario asks for (its `reference_governor` switch)."""
     return DEFAULT_GOVERNOR if sc.reference_governor else None
+
+
+def goal_correction_for(sc: Any) -> GoalCorrection | None:
+    """The end-of-transport correction a scenario asks for (its `goal_correction` switch)."""
+    return GoalCorrection() if sc.goal_correction else None
 
 
 def build_task_parts(sc: Any) -> tuple[ObjectSpec, Trajectory, Cage]:

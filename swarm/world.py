@@ -68,6 +68,7 @@ class WorldConfig:
     robot: RobotSpec = field(default_factory=RobotSpec)
     sensors: SensorSpec = field(default_factory=SensorSpec)
     arena: float | None = None  # side of a square walled arena centred on the origin, or open
+    collision_slop: float = 0.0005  # m of contact penetration the solver tolerates
 
     def __post_init__(self) -> None:
         if not (0 < self.dt <= 1.0):
@@ -102,6 +103,9 @@ class World:
         self.tick = 0
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
+        # Chipmunk's default slop (0.1) is meant for pixels: in metres it lets contacts sink 10 cm
+        # before being pushed apart. Keep penetration below the 1 mm overlap metric.
+        self.space.collision_slop = config.collision_slop
         self.robots: dict[str, _Robot] = {}
         self._slots = 0
         self._object_rng = np.random.default_rng([config.seed, 1_000_003])
