@@ -99,6 +99,21 @@ def test_lockstep_runs_of_one_seed_give_the_same_result(swarm):
     assert results[0]["success"]
 
 
+def test_six_robots_carry_the_l_to_a_waypoint(swarm):
+    # Six is the L's n_min by the chord rule (eq 15 says 7): a marginal cage that loses closure
+    # now and then, and whose reference point can rest off-centre; the goal correction brings it
+    # home (seed 4: success at 207 s in-process, identical here).
+    run = swarm(
+        object="L", robots=6, trajectory="waypoint", goal=[1.2, 0.6], **{**LOCKSTEP, "seed": 4}
+    )
+    run.start(6)
+    data = run.wait_report(280)
+    assert data["success"], data
+    assert data["overlaps"] == 0 and not data["escaped"]
+    assert data["t_success"] == pytest.approx(207.05)
+    assert data["goal_corrections"] >= 1
+
+
 def test_a_robot_killed_in_transport_is_survived(swarm):
     # Five on the tube, n_min = 4 by the chord rule [A7]: killing one opens a gap the object
     # passes through, so the neighbours regress; the four left re-cage and finish.
