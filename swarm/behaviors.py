@@ -60,6 +60,9 @@ class ControllerParams:
     # an isolated robot already orbits faster than v_max (2 r_cage f ≈ 0.31 m/s on the tube), so
     # saturation leaves leaders no headroom to pull away and robots bunch instead of spreading.
     gain_orbit: float = 0.35
+    # K_T in TRANSPORT only (None: gain_orbit). Robots orbiting inside a moving cage drag a
+    # concave object round with them when one sits in its notch.
+    gain_orbit_transport: float | None = None
     # Trap 3: the interaction length unit (metres) in which the pair terms measure distance.
     length_unit: float = 0.4
     # Trap 1: clamp of d^k - D^k at (D + delta)^k - D^k (metres).
@@ -137,6 +140,15 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.quorum_hysteresis must be >= 0, got {self.quorum_hysteresis}"
             )
+        if self.gain_orbit_transport is not None and not (
+            isinstance(self.gain_orbit_transport, int | float)
+            and math.isfinite(self.gain_orbit_transport)
+            and self.gain_orbit_transport >= 0
+        ):
+            raise ValueError(
+                "ControllerParams.gain_orbit_transport must be None or a finite number >= 0, "
+                f"got {self.gain_orbit_transport}"
+            )
         for name in ("debounce_ticks", "debounce_regress_ticks"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -169,6 +181,12 @@ class ControllerParams:
             Mode.SURROUND: self.gain_surround,
             Mode.TRANSPORT: self.gain_transport,
         }[mode]
+
+    def orbit_gain(self, mode: Mode) -> float:
+        """K_T for a mode (the rotational term of eq 14; a deviation, see gain_orbit)."""
+        if mode == Mode.TRANSPORT and self.gain_orbit_transport is not None:
+            return self.gain_orbit_transport
+        return self.gain_orbit
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -408,13 +426,15 @@ def control_velocity(
     gain: float,
     params: ControllerParams,
     c_dot: Array | None = None,
+    orbit_gain: float | None = None,
 ) -> Array:
     """Eq 14: u_i = −K_N ∇φ_i f(N_i) − K_T ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on)."""
     q_i = _finite_point(q_i, "q_i")
     c = _finite_point(c, "c")
     f, g = modulation(q_i, q_nbrs, c, r_cage, params)
     grad = grad_navigation(q_i, c, r_cage, params.workspace_radius, params.beta0_rule)
-    u = -gain * grad * f - params.gain_orbit * curl_stream(q_i, c) * g
+    k_t = params.gain_orbit if orbit_gain is None else orbit_gain
+    u = -gain * grad * f - k_t * curl_stream(q_i, c) * g
     if params.feedforward and c_dot is not None:
         u = u + _finite_point(c_dot, "c_dot")
     if params.contact_guard:
@@ -763,6 +783,7 @@ class CagingController:
                 p.gain(new_mode),
                 p,
                 reference_velocity if new_mode == Mode.TRANSPORT else None,
+                p.orbit_gain(new_mode),
             )
         v, w = unicycle_command(u, theta, p.offset, p.v_max, p.w_max)
         return Decision(

@@ -54,6 +54,11 @@ def _group(rows: Iterable[Row], key: Callable[[Row], Any]) -> dict[Any, list[Row
     return dict(out)
 
 
+def _object_order(obj: str) -> tuple[int, str]:
+    """The paper's order: the torus, then the L, then anything else by name."""
+    return ({"torus": 0, "L": 1}.get(obj, 2), obj)
+
+
 def _rate(rows: list[Row]) -> str:
     k, n = sum(bool(r["success"]) for r in rows), len(rows)
     lo, hi = wilson(k, n)
@@ -68,7 +73,8 @@ def table2_markdown(rows: list[Row]) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (obj, band), group in sorted(
-        _group(rows, lambda r: (r["labels"]["object"], r["labels"]["band"])).items()
+        _group(rows, lambda r: (r["labels"]["object"], r["labels"]["band"])).items(),
+        key=lambda item: (_object_order(item[0][0]), item[0][1] != "small"),
     ):
         ns = sorted({r["labels"]["n"] for r in group})
         label = "n ≤ n_max" if band == "small" else "n > n_max"
@@ -88,7 +94,8 @@ def table2_markdown(rows: list[Row]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for (obj, n), group in sorted(
-        _group(rows, lambda r: (r["labels"]["object"], r["labels"]["n"])).items()
+        _group(rows, lambda r: (r["labels"]["object"], r["labels"]["n"])).items(),
+        key=lambda item: (_object_order(item[0][0]), item[0][1]),
     ):
         lines.append(
             f"| {obj} | {n} | {len(group)} | {_rate(group)} "
