@@ -60,9 +60,10 @@ class ControllerParams:
     # an isolated robot already orbits faster than v_max (2 r_cage f ≈ 0.31 m/s on the tube), so
     # saturation leaves leaders no headroom to pull away and robots bunch instead of spreading.
     gain_orbit: float = 0.35
-    # K_T in TRANSPORT only (None: gain_orbit). Robots orbiting inside a moving cage drag a
-    # concave object round with them when one sits in its notch.
-    gain_orbit_transport: float | None = None
+    # Deviation (named): K_T in TRANSPORT only (None: gain_orbit). Robots orbiting inside a
+    # moving cage drag a concave object round with them when one sits in its notch; swept in
+    # docs/RESULTS.md (0.35: 12 of 16 L cells succeed, 0.1: all; no orbit at all loses closure).
+    gain_orbit_transport: float | None = 0.1
     # Trap 3: the interaction length unit (metres) in which the pair terms measure distance.
     length_unit: float = 0.4
     # Trap 1: clamp of d^k - D^k at (D + delta)^k - D^k (metres).

@@ -141,8 +141,8 @@ def sweep_trials(
         for obj in objects:
             n_min, n_max = team_sizes(obj, controller)
             named = {"n_min": n_min, "n_max": n_max}
-            for size in sizes:
-                n = named[size] if isinstance(size, str) else int(size)
+            ns = sorted({named[s] if isinstance(s, str) else int(s) for s in sizes})
+            for n in ns:
                 for i in range(trials):
                     sc = Scenario(
                         object=obj,
