@@ -458,7 +458,8 @@ def contact_guard(
         return u
     rel = q_nbrs - q_i
     dist2 = (rel * rel).sum(axis=1)
-    close = dist2 < distance * distance
+    # A neighbour exactly at q_i gives no direction to guard (the pair terms separate them).
+    close = (dist2 < distance * distance) & (dist2 > 1e-18)
     if not close.any():
         return u
     e = rel[close] / np.sqrt(dist2[close])[:, None]
