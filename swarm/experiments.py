@@ -248,6 +248,7 @@ def run_batch(
     done = {row["id"] for row in load_results(results)}
     todo = [t for t in trials if t.id not in done]
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    where = machine()  # at the start: the commit whose code the workers run
     t0 = time.monotonic()
     bar = tqdm(
         total=len(trials),
@@ -286,7 +287,7 @@ def run_batch(
             "crashed": failures,
             "workers": workers,
             "wall_time": time.monotonic() - t0,
-            "machine": machine(),
+            "machine": where,
         },
     )
     return [r for r in load_results(results) if r["id"] in wanted]
