@@ -200,16 +200,26 @@ def _experiment(args: argparse.Namespace) -> int:
     configure("experiment", level=args.log_level)
     out = Path(args.out or Path("results") / args.which)
     objects = [o for o in args.objects.split(",") if o]
+    overrides = {}
+    for item in args.set or []:
+        name, sep, text = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set wants NAME=VALUE, got {item!r}")
+        overrides[name] = _value(text)
     parameter = None
     if args.which == "table2":
         sizes = [int(n) for n in args.sizes.split(",")] if args.sizes else None
         per_band = None
         if args.per_band is not None:
             per_band = {(o, b): args.per_band for o in objects for b in ("small", "large")}
-        trials = ex.table2_trials(objects, sizes, per_band, args.seed, args.duration or 600.0)
+        trials = ex.table2_trials(
+            objects, sizes, per_band, args.seed, args.duration or 600.0, overrides
+        )
     elif args.which == "table3":
         ff = (False, True) if args.ablation else (False,)
-        trials = ex.table3_trials(args.trials or 10, args.seed, ff, args.duration or 400.0)
+        trials = ex.table3_trials(
+            args.trials or 10, args.seed, ff, args.duration or 400.0, overrides
+        )
     elif args.which == "sweep":
         if not args.param or not args.values:
             raise ValueError("sweep needs --param NAME and --values V1,V2,...")
@@ -218,7 +228,14 @@ def _experiment(args: argparse.Namespace) -> int:
         sizes = [s if s.startswith("n_") else int(s) for s in named]
         values = [_value(v) for v in args.values.split(",")]
         trials = ex.sweep_trials(
-            parameter, values, objects, sizes, args.trials or 5, args.seed, args.duration or 600.0
+            parameter,
+            values,
+            objects,
+            sizes,
+            args.trials or 5,
+            args.seed,
+            args.duration or 600.0,
+            overrides,
         )
         out = Path(args.out or Path("results") / f"sweep-{parameter}")
     else:  # report: tables and figures again from what the results file holds
@@ -322,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ablation", action="store_true", help="table3: also with ċ feed-forward")
     p.add_argument("--param", help="sweep: controller parameter")
     p.add_argument("--values", help="sweep: comma-separated values")
+    p.add_argument(
+        "--set", action="append", metavar="NAME=VALUE", help="controller override (repeatable)"
+    )
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--log-level", default="WARNING")
     p.set_defaults(handler=_experiment)

@@ -99,6 +99,7 @@ def table3_trials(
     seed: int = 1,
     feedforward: Iterable[bool] = (False,),
     duration: float = 400.0,
+    controller: dict[str, Any] | None = None,
 ) -> list[Trial]:
     """E2: four robots carry the torus along a 3 m line and a 3 m sinusoid at 0.05 m/s; the first
     trial of each kind keeps its trace for Figs. 11 and 12."""
@@ -117,7 +118,7 @@ def table3_trials(
                     amplitude=0.5,
                     wavelength=3.0,
                     duration=duration,
-                    controller={"feedforward": True} if ff else {},
+                    controller={**(controller or {}), **({"feedforward": True} if ff else {})},
                 )
                 labels = {"trajectory": kind, "feedforward": ff}
                 out.append(Trial("table3", sc.as_dict(), labels, trace=i == 0))
