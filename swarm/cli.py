@@ -200,12 +200,18 @@ def _experiment(args: argparse.Namespace) -> int:
     configure("experiment", level=args.log_level)
     out = Path(args.out or Path("results") / args.which)
     objects = [o for o in args.objects.split(",") if o]
-    overrides = {}
+    from dataclasses import fields
+
+    from swarm.scenario import Scenario
+
+    scenario_fields = {f.name for f in fields(Scenario)}
+    overrides: dict[str, object] = {}  # controller parameters
+    scenario: dict[str, object] = {}  # scenario keys (e.g. goal_correction=false)
     for item in args.set or []:
         name, sep, text = item.partition("=")
         if not sep:
             raise ValueError(f"--set wants NAME=VALUE, got {item!r}")
-        overrides[name] = _value(text)
+        (scenario if name in scenario_fields else overrides)[name] = _value(text)
     parameter = None
     if args.which == "table2":
         sizes = [int(n) for n in args.sizes.split(",")] if args.sizes else None
@@ -213,12 +219,12 @@ def _experiment(args: argparse.Namespace) -> int:
         if args.per_band is not None:
             per_band = {(o, b): args.per_band for o in objects for b in ("small", "large")}
         trials = ex.table2_trials(
-            objects, sizes, per_band, args.seed, args.duration or 600.0, overrides
+            objects, sizes, per_band, args.seed, args.duration or 600.0, overrides, scenario
         )
     elif args.which == "table3":
         ff = (False, True) if args.ablation else (False,)
         trials = ex.table3_trials(
-            args.trials or 10, args.seed, ff, args.duration or 400.0, overrides
+            args.trials or 10, args.seed, ff, args.duration or 400.0, overrides, scenario
         )
     elif args.which == "sweep":
         if not args.param or not args.values:
@@ -236,6 +242,7 @@ def _experiment(args: argparse.Namespace) -> int:
             args.seed,
             args.duration or 600.0,
             overrides,
+            scenario,
         )
         out = Path(args.out or Path("results") / f"sweep-{parameter}")
     else:  # report: tables and figures again from what the results file holds
@@ -340,7 +347,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", help="sweep: controller parameter")
     p.add_argument("--values", help="sweep: comma-separated values")
     p.add_argument(
-        "--set", action="append", metavar="NAME=VALUE", help="controller override (repeatable)"
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a controller parameter or a scenario key (repeatable)",
     )
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--log-level", default="WARNING")

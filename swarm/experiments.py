@@ -58,6 +58,11 @@ def team_sizes(obj: str, controller: dict[str, Any] | None = None) -> tuple[int,
     return cage.n_min, cage.n_max
 
 
+def _scenario(extra: dict[str, Any] | None, **fields: Any) -> Scenario:
+    """A trial's scenario: the experiment's fields, then the batch's overrides."""
+    return Scenario(**{**fields, **(extra or {})})
+
+
 def table2_trials(
     objects: Iterable[str] = ("torus", "L"),
     sizes: Iterable[int] | None = None,
@@ -65,6 +70,7 @@ def table2_trials(
     seed: int = 1,
     duration: float = 600.0,
     controller: dict[str, Any] | None = None,
+    scenario: dict[str, Any] | None = None,
 ) -> list[Trial]:
     """E1: n from n_min to 20, equal trials per n within a band, at least the paper's count per
     band; starts, a 2 m waypoint and a 600 s timeout as in EXPERIMENTS.md."""
@@ -80,7 +86,8 @@ def table2_trials(
             per_n = math.ceil(per_band.get((obj, band), 1) / len(band_ns))
             for n in band_ns:
                 for i in range(per_n):
-                    sc = Scenario(
+                    sc = _scenario(
+                        scenario,
                         object=obj,
                         robots=n,
                         seed=seed + 1000 * n + i,
@@ -100,6 +107,7 @@ def table3_trials(
     feedforward: Iterable[bool] = (False,),
     duration: float = 400.0,
     controller: dict[str, Any] | None = None,
+    scenario: dict[str, Any] | None = None,
 ) -> list[Trial]:
     """E2: four robots carry the torus along a 3 m line and a 3 m sinusoid at 0.05 m/s; the first
     trial of each kind keeps its trace for Figs. 11 and 12."""
@@ -107,7 +115,8 @@ def table3_trials(
     for ff in feedforward:
         for kind in ("linear", "sinusoidal"):
             for i in range(trials):
-                sc = Scenario(
+                sc = _scenario(
+                    scenario,
                     object="torus",
                     robots=4,
                     seed=seed + i,
@@ -134,6 +143,7 @@ def sweep_trials(
     seed: int = 1,
     duration: float = 600.0,
     base: dict[str, Any] | None = None,
+    scenario: dict[str, Any] | None = None,
 ) -> list[Trial]:
     """E3: Table II's setup at a few team sizes for each value of one controller parameter."""
     out = []
@@ -145,7 +155,8 @@ def sweep_trials(
             ns = sorted({named[s] if isinstance(s, str) else int(s) for s in sizes})
             for n in ns:
                 for i in range(trials):
-                    sc = Scenario(
+                    sc = _scenario(
+                        scenario,
                         object=obj,
                         robots=n,
                         seed=seed + 1000 * n + i,

@@ -44,6 +44,11 @@ def test_a_changed_parameter_is_a_different_trial():
     a = ex.table2_trials(["torus"], [5], {("torus", "small"): 1})
     b = ex.table2_trials(["torus"], [5], {("torus", "small"): 1}, controller={"d_near": 0.5})
     assert a[0].id != b[0].id
+    c = ex.table2_trials(
+        ["torus"], [5], {("torus", "small"): 1}, scenario={"goal_correction": False}
+    )
+    assert c[0].scenario["goal_correction"] is False and c[0].id not in (a[0].id, b[0].id)
+    assert b[0].scenario["controller"] == {"d_near": 0.5}
 
 
 def _experiment(out, *extra: str) -> list[str]:
