@@ -61,9 +61,10 @@ class ControllerParams:
     # saturation leaves leaders no headroom to pull away and robots bunch instead of spreading.
     gain_orbit: float = 0.35
     # Deviation (named): K_T in TRANSPORT only (None: gain_orbit). Robots orbiting inside a
-    # moving cage drag a concave object round with them when one sits in its notch; swept in
-    # docs/RESULTS.md (0.35: 12 of 16 L cells succeed, 0.1: all; no orbit at all loses closure).
-    gain_orbit_transport: float | None = 0.1
+    # moving cage drag a concave object round with them when one sits in its notch (docs/
+    # RESULTS.md: with 0.35 the L's small band succeeded in 64/72 trials, 0.1 in 70/72, 0.05 in
+    # 72/72; with 0 robots bunch and closure is lost).
+    gain_orbit_transport: float | None = 0.05
     # Trap 3: the interaction length unit (metres) in which the pair terms measure distance.
     length_unit: float = 0.4
     # Trap 1: clamp of d^k - D^k at (D + delta)^k - D^k (metres).
