@@ -291,15 +291,18 @@ class SupervisorCore:
             self._finish("failure", f"timeout after {self.duration:.0f} s")
 
     def _record(self, truth: WorldTruth, used: dict[str, RobotState]) -> None:
-        """One row of the trace: object, reference, and each robot's true position and mode."""
+        """One row of the trace: object, the nominal reference and the one the robots follow
+        (they differ only under goal correction), each robot's true position and mode."""
         assert self.trace is not None
-        c, _ = reference(self.task.trajectory, truth.stamp)
+        c, _ = reference(self._nominal or self.task.trajectory, truth.stamp)
+        cage, _ = reference(self.task.trajectory, truth.stamp)  # differs while corrected
         o = truth.object
         self.trace.append(
             {
                 "t": truth.stamp,
                 "object": [o.x, o.y, o.theta],
                 "reference": None if c is None else [float(c[0]), float(c[1])],
+                "cage_reference": None if cage is None else [float(cage[0]), float(cage[1])],
                 "robots": {
                     r.key: [r.x, r.y, used[r.key].mode if r.key in used else -1]
                     for r in truth.robots
