@@ -63,6 +63,27 @@ def _scenario(extra: dict[str, Any] | None, **fields: Any) -> Scenario:
     return Scenario(**{**fields, **(extra or {})})
 
 
+def e1_scenario(
+    obj: str,
+    n: int,
+    seed: int,
+    duration: float,
+    controller: dict[str, Any] | None = None,
+    scenario: dict[str, Any] | None = None,
+) -> Scenario:
+    """One E1 trial: n robots, E1 starts, a 2 m waypoint in a seeded direction, lockstep."""
+    return _scenario(
+        scenario,
+        object=obj,
+        robots=n,
+        seed=seed,
+        clock="lockstep",
+        trajectory="waypoint",
+        duration=duration,
+        controller=dict(controller or {}),
+    )
+
+
 def table2_trials(
     objects: Iterable[str] = ("torus", "L"),
     sizes: Iterable[int] | None = None,
@@ -86,16 +107,7 @@ def table2_trials(
             per_n = math.ceil(per_band.get((obj, band), 1) / len(band_ns))
             for n in band_ns:
                 for i in range(per_n):
-                    sc = _scenario(
-                        scenario,
-                        object=obj,
-                        robots=n,
-                        seed=seed + 1000 * n + i,
-                        clock="lockstep",
-                        trajectory="waypoint",
-                        duration=duration,
-                        controller=dict(controller or {}),
-                    )
+                    sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, controller, scenario)
                     labels = {"object": obj, "n": n, "band": band}
                     trials.append(Trial("table2", sc.as_dict(), labels))
     return trials
@@ -155,16 +167,7 @@ def sweep_trials(
             ns = sorted({named[s] if isinstance(s, str) else int(s) for s in sizes})
             for n in ns:
                 for i in range(trials):
-                    sc = _scenario(
-                        scenario,
-                        object=obj,
-                        robots=n,
-                        seed=seed + 1000 * n + i,
-                        clock="lockstep",
-                        trajectory="waypoint",
-                        duration=duration,
-                        controller=controller,
-                    )
+                    sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, controller, scenario)
                     labels = {parameter: value, "object": obj, "n": n}
                     out.append(Trial(f"sweep-{parameter}", sc.as_dict(), labels))
     return out

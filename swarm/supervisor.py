@@ -423,33 +423,9 @@ class Supervisor(SupervisorCore):
     """The supervisor process: `SupervisorCore` on the bus. It serves the task to late joiners,
     re-broadcasts it, publishes status, and in lockstep acknowledges every judged tick."""
 
-    def __init__(
-        self,
-        session: zenoh.Session,
-        keys: bus.Keys,
-        obj: ObjectSpec,
-        trajectory: Trajectory,
-        cage: Cage,
-        offset: float = 0.05,
-        duration: float = 600.0,
-        global_closure: bool = False,
-        autostart: bool = True,
-        governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,
-        trace: bool = False,
-        goal_correction: GoalCorrection | None = None,
-    ) -> None:
-        super().__init__(
-            obj,
-            trajectory,
-            cage,
-            offset,
-            duration,
-            global_closure,
-            autostart,
-            governor,
-            trace,
-            goal_correction,
-        )
+    def __init__(self, session: zenoh.Session, keys: bus.Keys, *args: Any, **kwargs: Any) -> None:
+        """The bus session and key space, then `SupervisorCore`'s arguments."""
+        super().__init__(*args, **kwargs)
         self.session, self.keys = session, keys
         self.truth_inbox = bus.Inbox(WorldTruth, "supervisor")
         self.state_inbox = bus.Inbox(RobotState, "supervisor")
