@@ -18,7 +18,7 @@ from pathlib import Path
 import zenoh
 
 from swarm import bus
-from swarm.launcher import ProcessGroup, free_port
+from swarm.launcher import ProcessGroup, dashboard_args, free_port
 from swarm.messages import Pose2D, RobotState, RobotTruth, WorldTruth, encode
 
 
@@ -88,18 +88,7 @@ def main() -> None:
     group.start("router", ["router", "--listen", endpoint])
     time.sleep(0.3)
     dash = group.start(
-        "dashboard",
-        [
-            "dashboard",
-            "--connect",
-            endpoint,
-            "--run",
-            run,
-            "--port",
-            str(port),
-            "--log-level",
-            "WARNING",
-        ],
+        "dashboard", [*dashboard_args(endpoint, run, port), "--log-level", "WARNING"]
     )
     session = zenoh.open(bus.client_config(endpoint))
     keys = bus.Keys(run)

@@ -89,6 +89,11 @@ def role_args(run: str, endpoint: str, sc_path: Path) -> list[str]:
     return ["--connect", endpoint, "--run", run, "--scenario", str(sc_path)]
 
 
+def dashboard_args(endpoint: str, run: str, port: int) -> list[str]:
+    """`swarm dashboard` for one run on one port."""
+    return ["dashboard", "--connect", endpoint, "--run", run, "--port", str(port)]
+
+
 def launch(args: argparse.Namespace, sc: Scenario) -> int:
     # `swarm up` namespaces its run itself unless given --run explicitly.
     run = args.run if args.run != "demo" else f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
@@ -148,18 +153,7 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
         for _ in range(sc.robots):
             add_agent()
         if dashboard:
-            group.start(
-                "dashboard",
-                [
-                    "dashboard",
-                    "--connect",
-                    endpoint,
-                    "--run",
-                    run,
-                    "--port",
-                    str(args.dashboard_port),
-                ],
-            )
+            group.start("dashboard", dashboard_args(endpoint, run, args.dashboard_port))
             print(f"dashboard: http://127.0.0.1:{args.dashboard_port}", flush=True)
         announced_end = False
         t0 = time.monotonic()
