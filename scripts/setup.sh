@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Create .venv and install the package with its test extras (idempotent). As root on Debian it also
-# installs Chromium for the dashboard's browser tests; elsewhere those tests skip and say why.
+# installs Chromium for the dashboard's browser tests and iproute2 for the multi-host tests (network
+# namespaces); elsewhere those tests skip and say why.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
@@ -9,12 +10,15 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet -e ".[test]"
-if [ ! -x /usr/bin/chromium ]; then
+need=()
+[ -x /usr/bin/chromium ] || need+=(chromium)
+command -v ip >/dev/null || need+=(iproute2)
+if [ ${#need[@]} -gt 0 ]; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-        echo "installing chromium for the browser tests (apt-get)"
+        echo "installing ${need[*]} for the browser and multi-host tests (apt-get)"
         apt-get update -qq
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null
     else
-        echo "note: no /usr/bin/chromium; the dashboard's browser tests will skip"
+        echo "note: ${need[*]} missing; the browser or multi-host tests will skip"
     fi
 fi

@@ -11,9 +11,14 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from swarm import __version__, bus
 from swarm.log import configure
+
+if TYPE_CHECKING:
+    from swarm.hal.base import RobotHAL
+    from swarm.hal.ros_interface import ScarabConfig
 
 Handler = Callable[[argparse.Namespace], int]
 log = logging.getLogger("swarm.cli")
@@ -85,6 +90,7 @@ def _world(args: argparse.Namespace) -> int:
             lockstep_timeout=args.lockstep_timeout,
             spawn_region=(*centre, cage.radius + sc.spawn_inner, cage.radius + sc.spawn_outer),
             supervised=args.supervised,
+            ros2=_scarab_config(args.ros2) if args.ros2 is not None else None,
         )
         log.info(
             "world up: %s, %d robots expected, clock %s, seed %d",
@@ -95,6 +101,13 @@ def _world(args: argparse.Namespace) -> int:
         )
         server.run(stop)
     return 0
+
+
+def _scarab_config(path: str | None) -> ScarabConfig:
+    """The robot-side ROS 2 configuration: a TOML file, or the defaults with an empty path."""
+    from swarm.hal.ros_interface import ScarabConfig
+
+    return ScarabConfig.load(path) if path else ScarabConfig()
 
 
 def _agent(args: argparse.Namespace) -> int:
@@ -108,10 +121,11 @@ def _agent(args: argparse.Namespace) -> int:
         if args.hal == "simulated":
             from swarm.hal.simulated import SimulatedHAL
 
-            hal = SimulatedHAL(session, bus.Keys(args.run), key)
+            hal: RobotHAL = SimulatedHAL(session, bus.Keys(args.run), key)
         else:
-            log.error("the scarab HAL is not implemented yet (issue: real robots)")
-            return 2
+            from swarm.hal.scarab import ScarabHAL
+
+            hal = ScarabHAL(session, bus.Keys(args.run), key, _scarab_config(args.hal_config))
         agent = Agent(session, bus.Keys(args.run), hal, params)
         try:
             agent.run(stop)
@@ -302,11 +316,22 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="lockstep: also wait for the supervisor's ack each tick (deterministic)",
     )
+    p.add_argument(
+        "--ros2",
+        nargs="?",
+        const="",
+        metavar="CONFIG",
+        help="serve the robots as the SCARAB's ROS 2 topics (realtime; optional TOML config)",
+    )
     p.set_defaults(handler=_world)
 
     p = sub.add_parser("agent", help="run one robot's agent")
     _common(p)
     p.add_argument("--hal", choices=["simulated", "scarab"], default="simulated")
+    p.add_argument(
+        "--hal-config",
+        help="scarab: the robot's ROS 2 config (TOML: namespace, [ros2], [topics], [limits])",
+    )
     p.add_argument("--key", help="bus key (default: random)")
     p.set_defaults(handler=_agent)
 

@@ -109,6 +109,7 @@ class World:
         self.robots: dict[str, _Robot] = {}
         self._slots = 0
         self._object_rng = np.random.default_rng([config.seed, 1_000_003])
+        self._tracker_rng = np.random.default_rng([config.seed, 1_000_033])
         self.object_body = self._build_object(obj, object_pose)
         if config.arena:
             self._build_walls(config.arena)
@@ -255,20 +256,21 @@ class World:
     def tracker_pose(self, key: str) -> Pose2D:
         """The overhead tracker's noisy pose of a robot's axle centre."""
         r = self.robots[key]
-        s = self.config.sensors
-        nx, ny, nt = r.rng.standard_normal(3)
-        return Pose2D(
-            float(r.body.position.x + s.tracker_sigma_xy * nx),
-            float(r.body.position.y + s.tracker_sigma_xy * ny),
-            _wrap(float(r.body.angle + s.tracker_sigma_theta * nt)),
-        )
+        true = Pose2D(float(r.body.position.x), float(r.body.position.y), float(r.body.angle))
+        return self._tracked(true, r.rng)
 
     def object_observation(self, key: str) -> Pose2D:
         """The tracker's view of the object's reference point, as told to one robot."""
-        r = self.robots[key]
+        return self._tracked(self.object_pose(), self.robots[key].rng)
+
+    def object_tracker_pose(self) -> Pose2D:
+        """The tracker's one noisy view of the object's reference point per call (for a tracker
+        that publishes a single object pose, as the ROS 2 face does)."""
+        return self._tracked(self.object_pose(), self._tracker_rng)
+
+    def _tracked(self, true: Pose2D, rng: np.random.Generator) -> Pose2D:
         s = self.config.sensors
-        nx, ny, nt = r.rng.standard_normal(3)
-        true = self.object_pose()
+        nx, ny, nt = rng.standard_normal(3)
         return Pose2D(
             float(true.x + s.tracker_sigma_xy * nx),
             float(true.y + s.tracker_sigma_xy * ny),

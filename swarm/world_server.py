@@ -14,11 +14,13 @@ import queue
 import threading
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import zenoh
 
 from swarm import bus
+from swarm.hal.ros_interface import ScarabConfig
 from swarm.messages import (
     MotorCommand,
     Pose2D,
@@ -30,6 +32,9 @@ from swarm.messages import (
 )
 from swarm.scenario import Scenario
 from swarm.world import SensorSpec, World, WorldConfig, spawn_poses
+
+if TYPE_CHECKING:
+    from swarm.world_ros2 import Ros2Face
 
 log = logging.getLogger("swarm.world")
 
@@ -58,9 +63,14 @@ class WorldServer:
         remove_departed: bool = True,
         spawn_region: tuple[float, float, float, float] = (0.0, 0.0, 1.6, 3.6),
         supervised: bool = False,
+        ros2: ScarabConfig | None = None,
     ) -> None:
         if clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
+        if ros2 is not None and clock != "realtime":
+            raise ValueError(
+                "the ROS 2 face runs on the realtime clock only (ROS topics carry no tick)"
+            )
         self.session, self.keys, self.world, self.clock = session, keys, world, clock
         self.spawn = list(spawn or [])
         self.spawn_region = spawn_region
@@ -83,6 +93,10 @@ class WorldServer:
         self._cond = threading.Condition()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._last_scan_time = -1e9
+        # With a ROS 2 config the robots' sensors and motors are ROS 2 topics (world_ros2.py).
+        self.ros2 = ros2
+        self.face: Ros2Face | None = None
+        self._ros_seq = 0
         block = clock == "lockstep"
         self._congestion = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
 
@@ -107,6 +121,15 @@ class WorldServer:
             if self.clock == "lockstep" and cmd.tick == self.world.tick:
                 self.answered.add(robot)
                 self._cond.notify_all()
+
+    def _on_ros_cmd(self, robot: str, v: float, w: float) -> None:
+        with self._cond:
+            if robot not in self.world.robots:
+                self.unknown_robot += 1
+                return
+            self._ros_seq += 1
+            cmd = MotorCommand(seq=self._ros_seq, tick=self.world.tick, v=v, w=w)
+            self.latest[robot] = _Latest(cmd, time.monotonic())
 
     def _on_ack(self, sample: zenoh.Sample) -> None:
         ack = self.ack_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
@@ -191,6 +214,8 @@ class WorldServer:
         for robot, pose in sorted(joins, key=lambda j: j[0]) if batch_join else joins:
             with self._cond:
                 self.world.add_robot(robot, pose or self._next_pose())
+            if self.face is not None:
+                self.face.add(robot)
             log.info("robot %s joined (%d on the floor)", robot, len(self.world.robots))
 
     def _remove(self, robot: str, why: str) -> None:
@@ -201,6 +226,8 @@ class WorldServer:
         pub = self._publishers.pop(robot, None)
         if pub is not None:
             pub.undeclare()
+        if self.face is not None:
+            self.face.remove(robot)
         log.info("robot %s %s (%d on the floor)", robot, why, len(self.world.robots))
 
     # --- publishing ---------------------------------------------------------------------------
@@ -222,6 +249,9 @@ class WorldServer:
         with_scan = w.time - self._last_scan_time >= w.config.sensors.laser_period - 1e-9
         if with_scan:
             self._last_scan_time = w.time
+        if self.face is not None:
+            self.face.publish(w, with_scan)
+            return
         lockstep = self.clock == "lockstep"
         frames = sensor_frames(
             w,
@@ -237,6 +267,8 @@ class WorldServer:
         rejected = dict(
             self.cmd_inbox.rejected + self.admin_inbox.rejected + self.ack_inbox.rejected
         )
+        if self.face is not None:
+            rejected.update(self.face.rejected())
         self.session.put(
             self.keys.truth,
             encode(self.world.truth(self.clock, rejected, self.dropped)),
@@ -246,6 +278,10 @@ class WorldServer:
     # --- loops --------------------------------------------------------------------------------
 
     def run(self, stop: threading.Event) -> None:
+        if self.ros2 is not None:
+            from swarm.world_ros2 import Ros2Face
+
+            self.face = Ros2Face(self.session, self.ros2, self._on_ros_cmd)
         subs = [
             self.session.declare_subscriber(self.keys.all_cmds, self._on_cmd),
             self.session.declare_subscriber(self.keys.world_admin, self._on_admin),
@@ -270,6 +306,8 @@ class WorldServer:
                     entity.undeclare()
                 except Exception as exc:
                     log.debug("undeclare failed: %s", exc)
+            if self.face is not None:
+                self.face.close()
 
     def _run_realtime(self, stop: threading.Event) -> None:
         dt = self.world.config.dt
