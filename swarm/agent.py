@@ -212,11 +212,7 @@ class Agent:
         self.state_inbox = bus.Inbox(RobotState, f"agent {self.key}")
         self.task_inbox = bus.Inbox(Task, f"agent {self.key}")
         self._cond = threading.Condition()
-        self._state_pub = session.declare_publisher(
-            keys.state(self.key),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            express=True,
-        )
+        self._state_pub: zenoh.Publisher | None = None  # declared at the first frame
         self._entities = [
             session.declare_subscriber(keys.all_states, self._on_state),
             session.declare_subscriber(keys.task, self._on_task),
@@ -306,11 +302,24 @@ class Agent:
                 self._await_lockstep_inputs(frame)
             task, cage = self.core.task_for(frame.task_seq if frame.lockstep else 0)
             state, command = self.core.step(frame, task, cage)
-        self._state_pub.put(encode(state))
+        self._publisher(frame.lockstep).put(encode(state))
         if command is None:
             self.hal.stop()
         else:
             self.hal.set_velocity(*command)
+
+    def _publisher(self, lockstep: bool) -> zenoh.Publisher:
+        """The state publisher. Lockstep needs every state (BLOCK); in realtime the newest state
+        wins, and BLOCK would let one unreachable host stall its router for everyone (DROP)."""
+        if self._state_pub is None:
+            self._state_pub = self.session.declare_publisher(
+                self.keys.state(self.key),
+                congestion_control=zenoh.CongestionControl.BLOCK
+                if lockstep
+                else zenoh.CongestionControl.DROP,
+                express=True,
+            )
+        return self._state_pub
 
     def _await_lockstep_inputs(self, frame: SensorFrame) -> None:
         """Lockstep barrier (lock held): the task the frame names and every expected robot's
@@ -339,7 +348,7 @@ class Agent:
 
     def close(self) -> None:
         self.hal.close()
-        for entity in [*self._entities, self._state_pub]:
+        for entity in [*self._entities, *([self._state_pub] if self._state_pub else [])]:
             try:
                 entity.undeclare()
             except Exception as exc:

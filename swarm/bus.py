@@ -36,12 +36,15 @@ def _base_config(mode: str) -> dict[str, Any]:
     }
 
 
-def router_config(listen: str = DEFAULT_ENDPOINT, connect: list[str] | None = None) -> zenoh.Config:
-    """A router listening on `listen`; `connect` names routers on other hosts."""
+def router_config(
+    listen: str | list[str] = DEFAULT_ENDPOINT, connect: list[str] | None = None
+) -> zenoh.Config:
+    """A router listening on `listen`; `connect` names routers on other hosts (retried forever,
+    so hosts may come up in any order)."""
     cfg = _base_config("router")
-    cfg["listen"] = {"endpoints": [listen]}
+    cfg["listen"] = {"endpoints": [listen] if isinstance(listen, str) else list(listen)}
     if connect:
-        cfg["connect"] = {"endpoints": connect}
+        cfg["connect"] = {"endpoints": connect, "timeout_ms": -1, "exit_on_failure": False}
     return zenoh.Config.from_json5(json.dumps(cfg))
 
 
@@ -85,7 +88,7 @@ def role_session(connect: str, role: str) -> Iterator[tuple[zenoh.Session, threa
         close_quietly(session)
 
 
-def run_router(listen: str, connect: list[str] | None = None) -> int:
+def run_router(listen: str | list[str], connect: list[str] | None = None) -> int:
     """Run a Zenoh router in this process until SIGINT/SIGTERM."""
     stop = threading.Event()
     install_stop_handlers(stop)

@@ -67,7 +67,7 @@ def _params(args: argparse.Namespace) -> int:
 
 def _router(args: argparse.Namespace) -> int:
     configure("router", level=args.log_level)
-    return bus.run_router(args.listen, args.peer or None)
+    return bus.run_router(args.listen or [bus.DEFAULT_ENDPOINT], args.peer or None)
 
 
 def _world(args: argparse.Namespace) -> int:
@@ -91,6 +91,9 @@ def _world(args: argparse.Namespace) -> int:
             spawn_region=(*centre, cage.radius + sc.spawn_inner, cage.radius + sc.spawn_outer),
             supervised=args.supervised,
             ros2=_scarab_config(args.ros2) if args.ros2 is not None else None,
+            # A real robot whose agent is gone still stands on the floor, motors stopped.
+            remove_departed=(args.departed or ("keep" if args.ros2 is not None else "remove"))
+            == "remove",
         )
         log.info(
             "world up: %s, %d robots expected, clock %s, seed %d",
@@ -287,10 +290,13 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _up(args: argparse.Namespace) -> int:
-    from swarm.launcher import launch
+    from swarm.launcher import launch, load_host_config
 
     configure("up", level=args.log_level)
-    return launch(args, _scenario(args))
+    host = load_host_config(args.host_config) if args.host_config else {}
+    if not args.scenario and "scenario" in host:
+        args.scenario = host["scenario"]
+    return launch(args, _scenario(args), host)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -302,7 +308,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_params)
 
     p = sub.add_parser("router", help="run a Zenoh router")
-    p.add_argument("--listen", default=bus.DEFAULT_ENDPOINT)
+    p.add_argument(
+        "--listen", action="append", help=f"endpoint (repeatable; {bus.DEFAULT_ENDPOINT})"
+    )
     p.add_argument("--peer", action="append", help="another host's router to connect to")
     p.add_argument("--log-level", default="INFO")
     p.set_defaults(handler=_router)
@@ -322,6 +330,12 @@ def build_parser() -> argparse.ArgumentParser:
         const="",
         metavar="CONFIG",
         help="serve the robots as the SCARAB's ROS 2 topics (realtime; optional TOML config)",
+    )
+    p.add_argument(
+        "--departed",
+        choices=["remove", "keep"],
+        help="a robot whose liveliness token goes: its body is removed (default) or stays, "
+        "stopped by the motor watchdog (default with --ros2, as a real robot would)",
     )
     p.set_defaults(handler=_world)
 
@@ -399,7 +413,20 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="with the dashboard too, stop everything when the task ends",
     )
-    p.set_defaults(handler=_up)
+    p.add_argument(
+        "--host-config",
+        help="this host's part of a multi-host deployment (TOML; see docs/DEPLOYMENT.md)",
+    )
+    p.add_argument(
+        "--roles", help="comma-separated: router,world,supervisor,agents,dashboard (default: all)"
+    )
+    p.add_argument("--listen", action="append", help="this host's router endpoint (repeatable)")
+    p.add_argument("--peer", dest="peers", action="append", help="another host's router")
+    p.add_argument("--robot-keys", help="comma-separated keys of this host's robots")
+    p.add_argument("--hal", choices=["simulated", "scarab"], help="agents' HAL (scarab: ROS 2)")
+    p.add_argument("--hal-config", help="scarab: the robots' ROS 2 configuration (TOML)")
+    p.add_argument("--ros2-config", help="the world's ROS 2 face configuration (TOML)")
+    p.set_defaults(handler=_up, connect=None)
     return parser
 
 

@@ -16,8 +16,10 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import replace
+import tomllib
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import msgspec
 import zenoh
@@ -94,30 +96,134 @@ def dashboard_args(endpoint: str, run: str, port: int) -> list[str]:
     return ["dashboard", "--connect", endpoint, "--run", run, "--port", str(port)]
 
 
-def launch(args: argparse.Namespace, sc: Scenario) -> int:
-    # `swarm up` namespaces its run itself unless given --run explicitly.
-    run = args.run if args.run != "demo" else f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+ROLES = ("router", "world", "supervisor", "agents", "dashboard")
+HOST_KEYS = {
+    "run": str,
+    "roles": list,
+    "listen": list,
+    "peers": list,
+    "connect": str,
+    "robot_keys": list,
+    "hal": str,
+    "hal_config": str,
+    "ros2_config": str,
+    "scenario": str,
+    "dashboard_port": int,
+}
+
+
+@dataclass
+class HostPlan:
+    """What `swarm up` runs on this host: which roles, which robots, and where they connect."""
+
+    run: str
+    roles: list[str]
+    listen: list[str]  # this host's router endpoints (with the router role)
+    peers: list[str]  # other hosts' routers that ours connects to
+    connect: str  # where this host's processes connect
+    robot_keys: list[str]
+    hal: str = "simulated"
+    hal_config: str | None = None
+    ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
+
+
+def load_host_config(path: str | Path) -> dict[str, Any]:
+    """A host's deployment file (TOML): the keys of `HOST_KEYS`, relative paths against the
+    file's folder. Unknown keys and wrong types are errors that name them."""
+    path = Path(path)
+    data = tomllib.loads(path.read_text())
+    unknown = sorted(set(data) - set(HOST_KEYS))
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {unknown} (known: {sorted(HOST_KEYS)})")
+    for key, value in data.items():
+        if not isinstance(value, HOST_KEYS[key]):
+            raise ValueError(f"{path}: {key} must be a {HOST_KEYS[key].__name__}, got {value!r}")
+    for key in ("hal_config", "ros2_config", "scenario"):
+        if key in data and not Path(data[key]).is_absolute():
+            data[key] = str((path.parent / data[key]).resolve())
+    return data
+
+
+def host_plan(args: argparse.Namespace, sc: Scenario, host: dict[str, Any]) -> HostPlan:
+    """Command-line options over the host file over the defaults (every role, loopback)."""
+
+    def pick(name: str, default: Any) -> Any:
+        value = getattr(args, name, None)
+        return value if value not in (None, []) else host.get(name, default)
+
+    roles = pick("roles", list(ROLES))
+    if isinstance(roles, str):
+        roles = [r.strip() for r in roles.split(",") if r.strip()]
+    bad = sorted(set(roles) - set(ROLES))
+    if bad or not roles:
+        raise ValueError(f"roles must be some of {list(ROLES)}, got {roles}")
+    if args.no_dashboard and "dashboard" in roles:
+        roles = [r for r in roles if r != "dashboard"]
+    run = args.run if args.run != "demo" else host.get("run")
+    if run is None:  # `swarm up` namespaces its run itself unless told one
+        run = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+    listen = pick("listen", [])
+    if "router" in roles and not listen:
+        listen = [f"tcp/127.0.0.1:{args.port or free_port()}"]
+    connect = pick("connect", listen[0] if "router" in roles else bus.DEFAULT_ENDPOINT)
+    keys = pick("robot_keys", [f"r{i:03d}" for i in range(sc.robots)])
+    if isinstance(keys, str):
+        keys = [k.strip() for k in keys.split(",") if k.strip()]
+    hal = pick("hal", "simulated")
+    if hal not in ("simulated", "scarab"):
+        raise ValueError(f"hal must be simulated or scarab, got {hal!r}")
+    return HostPlan(
+        run=run,
+        roles=list(roles),
+        listen=list(listen),
+        peers=list(pick("peers", [])),
+        connect=connect,
+        robot_keys=list(keys),
+        hal=hal,
+        hal_config=pick("hal_config", None),
+        ros2_config=pick("ros2_config", None),
+    )
+
+
+def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None = None) -> int:
+    plan = host_plan(args, sc, host or {})
+    run, roles = plan.run, plan.roles
     folder = Path(args.runs_dir) / run
     folder.mkdir(parents=True, exist_ok=True)
     sc_path = folder / "scenario.json"
     sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
-    port = args.port or free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
+    endpoint = plan.connect
     report = Path(args.report) if args.report else folder / "report.json"
     group = ProcessGroup(folder)
     stop = threading.Event()
     bus.install_stop_handlers(stop)
     common = role_args(run, endpoint, sc_path)
     print(
-        f"run {run}: {sc.robots} robots, object {sc.object}, clock {sc.clock}, seed {sc.seed}; "
-        f"logs in {folder}",
+        f"run {run}: roles {','.join(roles)}; robots {','.join(plan.robot_keys) or '-'}; "
+        f"object {sc.object}, clock {sc.clock}, seed {sc.seed}, HAL {plan.hal}; logs in {folder}",
         flush=True,
     )
     status: list[TaskStatus] = []
     decoder = msgspec.msgpack.Decoder(TaskStatus)
     session = None
+    world_args = ["world", *common, "--supervised"]
+    agent_extra: list[str] = []
+    if plan.hal == "scarab":
+        ros2_config = plan.ros2_config or plan.hal_config
+        world_args += ["--ros2", *([ros2_config] if ros2_config else [])]
+        agent_extra = [
+            "--hal",
+            "scarab",
+            *(["--hal-config", plan.hal_config] * bool(plan.hal_config)),
+        ]
     try:
-        group.start("router", ["router", "--listen", endpoint])
+        if "router" in roles:
+            router_args = ["router"]
+            for ep in plan.listen:
+                router_args += ["--listen", ep]
+            for peer in plan.peers:
+                router_args += ["--peer", peer]
+            group.start("router", router_args)
         session = bus.open_client(endpoint, "up")
         requests: list[LauncherCommand] = []
         launcher_inbox = bus.Inbox(LauncherCommand, "up")
@@ -132,8 +238,9 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
         )
         req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
         ready = session.liveliness().declare_token(bus.Keys(run).launcher_alive)
-        group.start("world", ["world", *common, "--supervised"])
-        dashboard = not args.no_dashboard
+        if "world" in roles:
+            group.start("world", world_args)
+        dashboard = "dashboard" in roles
         exit_when_done = args.exit_when_done or not dashboard
         sup_args = ["supervisor", *common, "--report", str(report)]
         if args.trace:
@@ -142,16 +249,19 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
             sup_args.append("--exit-when-done")
         if args.wait_start:
             sup_args.append("--wait-start")
-        group.start("supervisor", sup_args)
+        if "supervisor" in roles:
+            group.start("supervisor", sup_args)
         agents: list[str] = []
+        keys = list(plan.robot_keys) if "agents" in roles else []
 
-        def add_agent() -> None:
+        def add_agent(key: str | None = None) -> None:
             name = f"agent-{len(agents):03d}"
-            group.start(name, ["agent", *common, "--key", f"r{len(agents):03d}"])
+            key = key or f"r{len(agents):03d}"
+            group.start(name, ["agent", *common, "--key", key, *agent_extra])
             agents.append(name)
 
-        for _ in range(sc.robots):
-            add_agent()
+        for key in keys:
+            add_agent(key)
         if dashboard:
             group.start("dashboard", dashboard_args(endpoint, run, args.dashboard_port))
             print(f"dashboard: http://127.0.0.1:{args.dashboard_port}", flush=True)
@@ -161,8 +271,13 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
         while not stop.is_set():
             while requests:
                 msg = requests.pop(0)
+                if "world" not in roles:
+                    continue  # operator requests are for the launcher that runs the world
                 running = [a for a in agents if group.procs[a].poll() is None]
                 if msg.action == "add":
+                    if "agents" not in roles:
+                        log.warning("add refused: this host runs no agents")
+                        continue
                     add_agent()
                     print(f"started {agents[-1]}", flush=True)
                 elif msg.action == "object":
@@ -180,22 +295,27 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
                         continue
                     sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
                     group.stop(["world", "supervisor"])
-                    group.start("world", ["world", *common, "--supervised"])
-                    group.start("supervisor", sup_args)
+                    group.start("world", world_args)
+                    if "supervisor" in roles:
+                        group.start("supervisor", sup_args)
                     print(f"object is now {sc.object}", flush=True)
                 elif running:
                     group.stop([running[-1]])
                     print(f"stopped {running[-1]}", flush=True)
-            if group.procs["supervisor"].poll() is not None:
+            if "supervisor" in roles and group.procs["supervisor"].poll() is not None:
                 break
-            if (
-                not announced_end
-                and status
-                and status[-1].phase in ("success", "failure", "aborted")
-            ):
+            ended = bool(status) and status[-1].phase in ("success", "failure", "aborted")
+            if ended and "supervisor" not in roles and exit_when_done:
+                print(f"task ended: {status[-1].phase}", flush=True)
+                break
+            if not announced_end and ended:
                 print(f"task ended: {status[-1].phase}; Ctrl-C to stop everything", flush=True)
                 announced_end = True
-            dead = [n for n in ("router", "world") if group.procs[n].poll() is not None]
+            dead = [
+                n
+                for n in ("router", "world")
+                if n in group.procs and group.procs[n].poll() is not None
+            ]
             if dead:
                 log.error("%s exited (see its log in %s); stopping the run", dead, folder)
                 break
@@ -216,6 +336,8 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
         for entity in (sub, req_sub, ready):
             entity.undeclare()
     finally:
+        if "supervisor" not in roles and status:
+            print(f"last status: {status[-1].phase} at t={status[-1].stamp:.1f} s", flush=True)
         group.stop(["supervisor"], grace=10.0)
         group.stop([n for n in group.procs if n.startswith(("agent", "dashboard"))])
         group.stop(["world"])
@@ -240,5 +362,7 @@ def launch(args: argparse.Namespace, sc: Scenario) -> int:
         print(json.dumps({k: data.get(k) for k in keys}, indent=2))
         print(f"report: {report}")
         return 0 if data.get("success") else 1
+    if "supervisor" not in roles:
+        return 0 if status and status[-1].phase == "success" else 1
     print("no report was written (interrupted?)")
     return 1

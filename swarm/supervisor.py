@@ -425,6 +425,7 @@ class Supervisor(SupervisorCore):
 
     def __init__(self, session: zenoh.Session, keys: bus.Keys, *args: Any, **kwargs: Any) -> None:
         """The bus session and key space, then `SupervisorCore`'s arguments."""
+        self._clock: str | None = None  # the world's, from its truth
         super().__init__(*args, **kwargs)
         self.session, self.keys = session, keys
         self.truth_inbox = bus.Inbox(WorldTruth, "supervisor")
@@ -439,12 +440,17 @@ class Supervisor(SupervisorCore):
         self._status_seq = 0
 
     def _announce(self, task: Task) -> None:
+        # Lockstep (or not known yet): BLOCK, every robot must have it for its tick. Realtime:
+        # DROP, as BLOCK would let one unreachable host stall a router; the 1 s re-broadcast and
+        # the robots' task queryable make up for a lost message.
         self.session.put(
             self.keys.task,
             encode(task),
             priority=zenoh.Priority.REAL_TIME,
             express=True,
-            congestion_control=zenoh.CongestionControl.BLOCK,
+            congestion_control=zenoh.CongestionControl.DROP
+            if self._clock == "realtime"
+            else zenoh.CongestionControl.BLOCK,
         )
 
     # --- bus ---------------------------------------------------------------------------------
@@ -617,6 +623,7 @@ class Supervisor(SupervisorCore):
                 if isinstance(item, SupervisorControl):
                     self.apply_control(item)
                 elif item is not None:
+                    self._clock = item.clock
                     self.judge(item, self._states_for(item))
                     if item.clock == "lockstep":
                         self._ack(item.tick)
@@ -627,7 +634,8 @@ class Supervisor(SupervisorCore):
                 if wall - last_rebroadcast >= 1.0:
                     # Re-broadcast so a robot that missed a change catches up (same seq: no-op).
                     self.session.put(self.keys.task, encode(self.task))
-                    self._ack(self._judged)  # for a world that subscribed after the last ack
+                    if self._clock != "realtime":
+                        self._ack(self._judged)  # for a world that subscribed after the last ack
                     last_rebroadcast = wall
                 if self.done.is_set():
                     if finished_at is None and on_done is not None:

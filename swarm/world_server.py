@@ -143,7 +143,7 @@ class WorldServer:
     def _on_supervisor_alive(self, sample: zenoh.Sample) -> None:
         with self._cond:
             self.supervisor_present = sample.kind == zenoh.SampleKind.PUT
-            if not self.supervisor_present:
+            if not self.supervisor_present and self.clock == "lockstep" and self.supervised:
                 log.warning("supervisor gone: lockstep goes on without its acks")
             self._cond.notify_all()
 

@@ -65,6 +65,7 @@ class ScarabHAL(RobotHAL):
         self._started = time.monotonic()
         self._last_missing_log = -1e9
         self._last_cmd = time.monotonic()
+        self._moving = False  # the last command sent was not a stop
         self._stopped_by_watchdog = False
         self._closed = threading.Event()
         self.watchdog_stops = 0
@@ -225,6 +226,7 @@ class ScarabHAL(RobotHAL):
         v, w = self.limits.saturate(v, w)
         self._cmd.publish(ri.twist_msg(v, w, self._dist))
         self._last_cmd = time.monotonic()
+        self._moving = v != 0.0 or w != 0.0
         self._stopped_by_watchdog = False
         return v, w
 
@@ -232,9 +234,12 @@ class ScarabHAL(RobotHAL):
         self.set_velocity(0.0, 0.0)
 
     def _watch(self) -> None:
-        """Motor watchdog: no command for `watchdog` s → zero velocity, repeated every period."""
+        """Motor watchdog: no command for `watchdog` s after a motion → zero velocity, repeated
+        every half period until the next command."""
         period = self.config.watchdog
         while not self._closed.wait(period / 2):
+            if not (self._moving or self._stopped_by_watchdog):
+                continue
             if time.monotonic() - self._last_cmd <= period:
                 continue
             if not self._stopped_by_watchdog:
