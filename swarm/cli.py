@@ -92,6 +92,7 @@ def _world(args: argparse.Namespace) -> int:
             supervised=args.supervised,
             ros2=_scarab_config(args.ros2) if args.ros2 is not None else None,
             # A real robot whose agent is gone still stands on the floor, motors stopped.
+            publish_truth=not args.no_truth,
             remove_departed=(args.departed or ("keep" if args.ros2 is not None else "remove"))
             == "remove",
         )
@@ -103,6 +104,26 @@ def _world(args: argparse.Namespace) -> int:
             sc.seed,
         )
         server.run(stop)
+    return 0
+
+
+def _tracker(args: argparse.Namespace) -> int:
+    from swarm.tracker import TrackerBridge
+    from swarm.world_server import world_info
+
+    configure("tracker", level=args.log_level)
+    sc = _scenario(args)
+    info = world_info(sc.shape(), sc.params().robot_radius, "realtime", sc.seed)
+    with bus.role_session(args.connect, "tracker") as (session, stop):
+        bridge = TrackerBridge(
+            session,
+            bus.Keys(args.run),
+            _scarab_config(args.ros2),
+            info,
+            rate=args.rate,
+            smoothing=args.smoothing,
+        )
+        bridge.run(stop)
     return 0
 
 
@@ -332,12 +353,31 @@ def build_parser() -> argparse.ArgumentParser:
         help="serve the robots as the SCARAB's ROS 2 topics (realtime; optional TOML config)",
     )
     p.add_argument(
+        "--no-truth",
+        action="store_true",
+        help="with --ros2: publish no ground truth (a `swarm tracker` makes it, as in a lab)",
+    )
+    p.add_argument(
         "--departed",
         choices=["remove", "keep"],
         help="a robot whose liveliness token goes: its body is removed (default) or stays, "
         "stopped by the motor watchdog (default with --ros2, as a real robot would)",
     )
     p.set_defaults(handler=_world)
+
+    p = sub.add_parser(
+        "tracker", help="real robots: the run's truth from motion capture (ROS 2), for judging"
+    )
+    _common(p)
+    p.add_argument("--ros2", metavar="CONFIG", help="ROS 2 config (TOML): layout and topics")
+    p.add_argument("--rate", type=float, default=20.0, help="truth messages per second")
+    p.add_argument(
+        "--smoothing",
+        type=float,
+        default=0.0,
+        help="report the object's position averaged over this many seconds (noisy trackers)",
+    )
+    p.set_defaults(handler=_tracker)
 
     p = sub.add_parser("agent", help="run one robot's agent")
     _common(p)
@@ -418,7 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="this host's part of a multi-host deployment (TOML; see docs/DEPLOYMENT.md)",
     )
     p.add_argument(
-        "--roles", help="comma-separated: router,world,supervisor,agents,dashboard (default: all)"
+        "--roles",
+        help="comma-separated: router,world|tracker,supervisor,agents,dashboard "
+        "(default: all but tracker)",
     )
     p.add_argument("--listen", action="append", help="this host's router endpoint (repeatable)")
     p.add_argument("--peer", dest="peers", action="append", help="another host's router")
@@ -426,6 +468,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hal", choices=["simulated", "scarab"], help="agents' HAL (scarab: ROS 2)")
     p.add_argument("--hal-config", help="scarab: the robots' ROS 2 configuration (TOML)")
     p.add_argument("--ros2-config", help="the world's ROS 2 face configuration (TOML)")
+    p.add_argument("--tracker-smoothing", type=float, help="tracker role: its --smoothing (s)")
     p.set_defaults(handler=_up, connect=None)
     return parser
 

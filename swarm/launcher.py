@@ -96,7 +96,8 @@ def dashboard_args(endpoint: str, run: str, port: int) -> list[str]:
     return ["dashboard", "--connect", endpoint, "--run", run, "--port", str(port)]
 
 
-ROLES = ("router", "world", "supervisor", "agents", "dashboard")
+ROLES = ("router", "world", "tracker", "supervisor", "agents", "dashboard")
+DEFAULT_ROLES = ["router", "world", "supervisor", "agents", "dashboard"]
 HOST_KEYS = {
     "run": str,
     "roles": list,
@@ -109,6 +110,7 @@ HOST_KEYS = {
     "ros2_config": str,
     "scenario": str,
     "dashboard_port": int,
+    "tracker_smoothing": float,
 }
 
 
@@ -125,6 +127,7 @@ class HostPlan:
     hal: str = "simulated"
     hal_config: str | None = None
     ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
+    tracker_smoothing: float = 0.0
 
 
 def load_host_config(path: str | Path) -> dict[str, Any]:
@@ -151,12 +154,14 @@ def host_plan(args: argparse.Namespace, sc: Scenario, host: dict[str, Any]) -> H
         value = getattr(args, name, None)
         return value if value not in (None, []) else host.get(name, default)
 
-    roles = pick("roles", list(ROLES))
+    roles = pick("roles", list(DEFAULT_ROLES))
     if isinstance(roles, str):
         roles = [r.strip() for r in roles.split(",") if r.strip()]
     bad = sorted(set(roles) - set(ROLES))
     if bad or not roles:
         raise ValueError(f"roles must be some of {list(ROLES)}, got {roles}")
+    if "world" in roles and "tracker" in roles:
+        raise ValueError("roles world and tracker both publish the truth: choose one")
     if args.no_dashboard and "dashboard" in roles:
         roles = [r for r in roles if r != "dashboard"]
     run = args.run if args.run != "demo" else host.get("run")
@@ -182,6 +187,7 @@ def host_plan(args: argparse.Namespace, sc: Scenario, host: dict[str, Any]) -> H
         hal=hal,
         hal_config=pick("hal_config", None),
         ros2_config=pick("ros2_config", None),
+        tracker_smoothing=float(pick("tracker_smoothing", 0.0)),
     )
 
 
@@ -240,6 +246,10 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         ready = session.liveliness().declare_token(bus.Keys(run).launcher_alive)
         if "world" in roles:
             group.start("world", world_args)
+        if "tracker" in roles:
+            tracker_config = plan.ros2_config or plan.hal_config
+            tracker_args = ["tracker", *common, "--smoothing", str(plan.tracker_smoothing)]
+            group.start("tracker", tracker_args + ["--ros2", tracker_config] * bool(tracker_config))
         dashboard = "dashboard" in roles
         exit_when_done = args.exit_when_done or not dashboard
         sup_args = ["supervisor", *common, "--report", str(report)]
@@ -313,7 +323,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                 announced_end = True
             dead = [
                 n
-                for n in ("router", "world")
+                for n in ("router", "world", "tracker")
                 if n in group.procs and group.procs[n].poll() is not None
             ]
             if dead:
@@ -340,7 +350,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
             print(f"last status: {status[-1].phase} at t={status[-1].stamp:.1f} s", flush=True)
         group.stop(["supervisor"], grace=10.0)
         group.stop([n for n in group.procs if n.startswith(("agent", "dashboard"))])
-        group.stop(["world"])
+        group.stop(["world", "tracker"])
         if session is not None:
             bus.close_quietly(session)
         group.stop(["router"])

@@ -343,13 +343,7 @@ class World:
 
     def gaps(self) -> tuple[int, float]:
         """(pairs interpenetrating by > 1 mm, smallest fender-to-fender distance)."""
-        pos = self.robot_positions()
-        if len(pos) < 2:
-            return 0, 1e6
-        d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1))
-        iu = np.triu_indices(len(pos), 1)
-        gap = d[iu] - 2 * self.config.robot.radius
-        return int(np.sum(gap < -0.001)), float(gap.min())
+        return robot_gaps(self.robot_positions(), self.config.robot.radius)
 
     def object_contacts(self) -> int:
         """Robots touching the object (within 5 mm of its surface)."""
@@ -416,6 +410,16 @@ def _shape_area(s: pymunk.Shape) -> float:
     if isinstance(s, pymunk.Segment):
         return 2 * s.radius * (s.b - s.a).length + math.pi * s.radius**2
     return pymunk.area_for_poly(s.get_vertices())
+
+
+def robot_gaps(pos: np.ndarray, radius: float, tolerance: float = 0.001) -> tuple[int, float]:
+    """(pairs of round robots at `pos` (n×2) interpenetrating by more than `tolerance`, the
+    smallest fender-to-fender distance; 1e6 with fewer than two robots)."""
+    if len(pos) < 2:
+        return 0, 1e6
+    d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1))
+    gap = d[np.triu_indices(len(pos), 1)] - 2 * radius
+    return int(np.sum(gap < -tolerance)), float(gap.min())
 
 
 def _wrap(a: float) -> float:

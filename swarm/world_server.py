@@ -31,6 +31,7 @@ from swarm.messages import (
     encode,
 )
 from swarm.scenario import Scenario
+from swarm.shapes import ObjectShape
 from swarm.world import SensorSpec, World, WorldConfig, spawn_poses
 
 if TYPE_CHECKING:
@@ -64,9 +65,12 @@ class WorldServer:
         spawn_region: tuple[float, float, float, float] = (0.0, 0.0, 1.6, 3.6),
         supervised: bool = False,
         ros2: ScarabConfig | None = None,
+        publish_truth: bool = True,
     ) -> None:
         if clock not in ("realtime", "lockstep"):
             raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
+        if not publish_truth and ros2 is None:
+            raise ValueError("a world without truth needs the ROS 2 face (and a tracker bridge)")
         if ros2 is not None and clock != "realtime":
             raise ValueError(
                 "the ROS 2 face runs on the realtime clock only (ROS topics carry no tick)"
@@ -95,6 +99,10 @@ class WorldServer:
         self._last_scan_time = -1e9
         # With a ROS 2 config the robots' sensors and motors are ROS 2 topics (world_ros2.py).
         self.ros2 = ros2
+        # Off: the world plays the lab only (robots and motion capture, over ROS 2), and the
+        # tracker bridge (swarm/tracker.py) makes the truth from the tracker topics, as with
+        # real robots.
+        self.publish_truth = publish_truth
         self.face: Ros2Face | None = None
         self._ros_seq = 0
         block = clock == "lockstep"
@@ -160,15 +168,8 @@ class WorldServer:
             self.events.put((msg.action, msg.key, msg.pose))
 
     def _on_info_query(self, query: zenoh.Query) -> None:
-        shape = self.world.shape
-        ref = shape.centre
-        info = WorldInfo(
-            object_name=shape.name,
-            outline=[(float(x), float(y)) for x, y in shape.outline - ref],
-            hole=[] if shape.hole is None else [(float(x), float(y)) for x, y in shape.hole - ref],
-            robot_radius=self.world.config.robot.radius,
-            clock=self.clock,  # type: ignore[arg-type]
-            seed=self.world.config.seed,
+        info = world_info(
+            self.world.shape, self.world.config.robot.radius, self.clock, self.world.config.seed
         )
         query.reply(self.keys.world_info, encode(info))
 
@@ -264,6 +265,8 @@ class WorldServer:
             self._publisher(robot).put(encode(frame))
 
     def _publish_truth(self) -> None:
+        if not self.publish_truth:
+            return
         rejected = dict(
             self.cmd_inbox.rejected + self.admin_inbox.rejected + self.ack_inbox.rejected
         )
@@ -407,6 +410,20 @@ class WorldServer:
                     self.world.set_command(robot, cmd.v, cmd.w)
                 answered_last = set(self.answered)
                 self.world.step()
+
+
+def world_info(shape: ObjectShape, robot_radius: float, clock: str, seed: int) -> WorldInfo:
+    """The floor's static description for displays: the object's outline about its reference
+    point, the robots' radius, the clock and the seed."""
+    ref = shape.centre
+    return WorldInfo(
+        object_name=shape.name,
+        outline=[(float(x), float(y)) for x, y in shape.outline - ref],
+        hole=[] if shape.hole is None else [(float(x), float(y)) for x, y in shape.hole - ref],
+        robot_radius=robot_radius,
+        clock=clock,  # type: ignore[arg-type]
+        seed=seed,
+    )
 
 
 def sensor_frames(

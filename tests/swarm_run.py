@@ -31,6 +31,11 @@ def toml_value(v: Any) -> str:
     return json.dumps(v)
 
 
+def toml(data: dict[str, Any]) -> str:
+    """A flat TOML file (scenario or deployment) of top-level keys."""
+    return "".join(f"{k} = {toml_value(v)}\n" for k, v in data.items())
+
+
 class SwarmRun:
     """Router (already up), world, supervisor and agents of one scenario."""
 
@@ -38,7 +43,7 @@ class SwarmRun:
         self.procs, self.router, self.run, self.folder = procs, router, run, folder
         self.keys = bus.Keys(run)
         path = folder / f"{run}.toml"
-        path.write_text("".join(f"{k} = {toml_value(v)}\n" for k, v in scenario.items()))
+        path.write_text(toml(scenario))
         self.scenario = path
         self.report = folder / f"{run}-report.json"
         self.agents: dict[str, Any] = {}

@@ -114,3 +114,48 @@ def processes_of(run: str) -> list[int]:
         if run.encode() in cmdline:
             pids.append(int(proc.name))
     return pids
+
+
+def test_deployment_examples_are_valid(tmp_path):
+    import argparse
+    from pathlib import Path
+
+    from swarm.hal.ros_interface import ScarabConfig
+    from swarm.launcher import host_plan, load_host_config
+    from swarm.scenario import load_scenario
+
+    deploy = Path(__file__).resolve().parents[1] / "deploy"
+    assert ScarabConfig.load(deploy / "robot.toml") == ScarabConfig()  # it documents the defaults
+    args = argparse.Namespace(
+        run="demo",
+        no_dashboard=False,
+        port=None,
+        roles=None,
+        listen=None,
+        peers=None,
+        connect=None,
+        robot_keys=None,
+        hal=None,
+        hal_config=None,
+        ros2_config=None,
+        tracker_smoothing=None,
+    )
+    plans = {}
+    for path in sorted((deploy / "lab").glob("*.toml")):
+        if path.name == "scenario.toml":
+            continue
+        host = load_host_config(path)
+        sc = load_scenario(Path(host["scenario"]))
+        plans[path.stem] = host_plan(args, sc, host)
+        assert plans[path.stem].run == "lab" and plans[path.stem].hal == "scarab"
+        assert Path(plans[path.stem].hal_config) == deploy / "robot.toml"
+    assert plans["operator"].roles == ["router", "tracker", "supervisor", "dashboard"]
+    assert plans["operator"].connect == "tcp/127.0.0.1:7447"
+    assert plans["robot-r01"].robot_keys == ["r01"] and plans["robot-r01"].roles == ["agents"]
+    bad = tmp_path / "host.toml"
+    bad.write_text('listen_on = ["tcp/127.0.0.1:7447"]\n')
+    with pytest.raises(ValueError, match="listen_on"):
+        load_host_config(bad)
+    bad.write_text('roles = "agents"\n')
+    with pytest.raises(ValueError, match="roles must be a list"):
+        load_host_config(bad)

@@ -16,15 +16,12 @@ from pathlib import Path
 import pytest
 
 from tests import hosts as test_hosts
+from tests.swarm_run import toml
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(480)]
 
 WHY = test_hosts.unavailable()
 ROUTER_PORT = 7447
-
-
-def toml(data: dict) -> str:
-    return "".join(f"{k} = {json.dumps(v)}\n" for k, v in data.items())
 
 
 @pytest.fixture

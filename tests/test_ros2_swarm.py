@@ -1,15 +1,16 @@
-"""Agents with the SCARAB HAL cage and carry the torus in the world server's ROS 2 face."""
+"""A lab rehearsal: the world server plays the lab (robots and motion capture, as ROS 2 topics,
+no ground truth of its own), and the rest is deployed as for real robots: agents with the SCARAB
+HAL, the tracker bridge making the truth from the motion-capture topics, the supervisor judging
+from it. They cage the torus and carry it to the goal."""
 
 import json
-import subprocess
-import sys
 import time
 
 import pytest
 import zenoh
 
 from swarm import bus
-from tests.conftest import free_port
+from tests.swarm_run import toml
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(400)]
 
@@ -23,68 +24,54 @@ def ros_graph(endpoint: str) -> set[str]:
         bus.close_quietly(session)
 
 
-def test_scarab_agents_cage_and_transport_the_torus_over_ros2(tmp_path):
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
-    report = tmp_path / "report.json"
-    up = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "swarm",
-            "up",
-            "--robots",
-            "4",
-            "--object",
-            "torus",
-            "--trajectory",
-            "waypoint",
-            "--goal",
-            "1.0,0.6",
-            "--clock",
-            "realtime",
-            "--seed",
-            "1",
-            "--duration",
-            "300",
-            "--hal",
-            "scarab",
-            "--no-dashboard",
-            "--port",
-            str(port),
-            "--run",
-            f"ros{port}",
-            "--runs-dir",
-            str(tmp_path / "runs"),
-            "--report",
-            str(report),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+def test_scarab_agents_cage_and_transport_the_torus_as_in_a_lab(procs, router, run_id, tmp_path):
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_text(
+        toml(
+            {
+                "object": "torus",
+                "robots": 4,
+                "clock": "realtime",
+                "trajectory": "waypoint",
+                "goal": [1.0, 0.6],
+                "seed": 1,
+                "duration": 300.0,
+            }
+        )
     )
-    try:
-        graph: set[str] = set()
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and up.poll() is None:
-            time.sleep(2.0)
-            graph = ros_graph(endpoint)
-            if sum("/NN/" in t for t in graph) >= 9:  # 4 bases, 4 agents, the tracker
-                break
-        nodes = {t.rsplit("/", 1)[-1] for t in graph if "/NN/" in t}
-        assert nodes == {"scarab_base", "swarm_agent", "swarm_tracker"}, graph
-        cmd_pubs = [t for t in graph if "/MP/" in t and "%cmd_vel/" in t]
-        assert len(cmd_pubs) == 4 and all("geometry_msgs::msg::dds_::Twist_" in t for t in cmd_pubs)
-        assert any("/MP/" in t and "%object%pose/" in t for t in graph)
-        out, _ = up.communicate(timeout=330)
-    finally:
-        if up.poll() is None:
-            up.terminate()
-            up.wait(30)
+    common = ["--connect", router, "--run", run_id, "--scenario", str(scenario)]
+    procs.start("lab", "world", *common, "--ros2", "--no-truth")
+    report = tmp_path / "report.json"
+    up = procs.start(
+        "up",
+        "up",
+        *common,
+        "--roles",
+        "tracker,supervisor,agents",
+        "--hal",
+        "scarab",
+        "--tracker-smoothing",  # for the simulated tracker's 2.5 cm noise (see tracker.py)
+        "2.0",
+        "--runs-dir",
+        str(tmp_path / "runs"),
+        "--report",
+        str(report),
+    )
+    graph: set[str] = set()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and up.poll() is None:
+        time.sleep(2.0)
+        graph = ros_graph(router)
+        if sum("/NN/" in t for t in graph) >= 10:  # 4 bases, 4 agents, mocap, truth bridge
+            break
+    nodes = sorted(t.rsplit("/", 1)[-1] for t in graph if "/NN/" in t)
+    assert nodes == ["scarab_base"] * 4 + ["swarm_agent"] * 4 + ["swarm_tracker", "swarm_truth"]
+    cmd_pubs = [t for t in graph if "/MP/" in t and "%cmd_vel/" in t]
+    assert len(cmd_pubs) == 4 and all("geometry_msgs::msg::dds_::Twist_" in t for t in cmd_pubs)
+    assert up.wait(330) == 0, procs.log("up")[-3000:]
     data = json.loads(report.read_text())
-    assert data["success"], out[-3000:]
-    assert data["overlaps"] == 0
+    assert data["success"] and data["overlaps"] == 0
     assert data["t_first_closure"] is not None and data["t_all_transport"] is not None
-    world_log = next((tmp_path / "runs").glob("*/world.log")).read_text()
-    assert "ROS 2 face" in world_log
-    assert up.returncode == 0
+    run_logs = next((tmp_path / "runs").iterdir())
+    assert "tracking robot r003" in (run_logs / "tracker.log").read_text()
+    assert "ROS 2 face" in procs.log("lab")

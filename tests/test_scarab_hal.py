@@ -12,7 +12,7 @@ from swarm.hal import ros_interface as ri
 from swarm.hal.ros_interface import ScarabConfig
 from swarm.hal.scarab import ScarabHAL
 from swarm.messages import Odometry, Pose2D, Power
-from swarm.ros2 import Attachment, Node, deserialize, type_hash
+from swarm.ros2 import Attachment, Node, Ros2Layout, deserialize, type_hash
 
 pytestmark = pytest.mark.multiprocess
 
@@ -20,8 +20,8 @@ pytestmark = pytest.mark.multiprocess
 class FakeRobot:
     """The robot's side of the topics: pose, object, odometry, battery out; cmd_vel in."""
 
-    def __init__(self, session, namespace="r01"):
-        self.node = Node(session, ScarabConfig().ros2, namespace, "fake_base")
+    def __init__(self, session, namespace="r01", layout=None):
+        self.node = Node(session, layout or ScarabConfig().ros2, namespace, "fake_base")
         self.pose = self.node.publisher("pose", ri.POSE_STAMPED)
         self.object = self.node.publisher("/object/pose", ri.POSE_STAMPED)
         self.odom = self.node.publisher("odom", ri.ODOMETRY)
@@ -139,3 +139,27 @@ def test_watchdog_and_close_stop_the_motors(session, keys):
         threading.Event().wait(0.3)
         assert robot.cmds[n:] and robot.cmds[-1][1:] == (0.0, 0.0)
         robot.node.close()
+
+
+def test_bridge_layout_uses_plain_topic_keys(session, keys):
+    layout = Ros2Layout(style="bridge")
+    samples = []
+    sub = session.declare_subscriber("r06/cmd_vel", samples.append)
+    robot = FakeRobot(session, "r06", layout)
+    hal = ScarabHAL(session, keys, "r06", ScarabConfig(ros2=layout))
+    try:
+        time.sleep(0.3)
+        robot.publish(5.0)
+        frame = hal.wait_frame(2.0)
+        assert frame is not None and frame.stamp == pytest.approx(5.0)
+        hal.set_velocity(0.1, 0.0)
+        deadline = time.monotonic() + 3
+        while not samples and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert samples and samples[0].attachment is None  # the bridge adds no rmw attachment
+        assert deserialize(samples[0].payload.to_bytes(), ri.TWIST).linear.x == pytest.approx(0.1)
+        assert not [r for r in session.liveliness().get("@ros2_lv/**") if r.ok]  # no rmw tokens
+    finally:
+        hal.close()
+        robot.node.close()
+        sub.undeclare()
