@@ -37,6 +37,7 @@ class RobotHAL(abc.ABC):
 
     key: str
     limits: MotorLimits
+    _frame: SensorFrame | None = None
 
     @abc.abstractmethod
     def wait_frame(self, timeout: float) -> SensorFrame | None:
@@ -46,9 +47,14 @@ class RobotHAL(abc.ABC):
     def set_velocity(self, v: float, w: float) -> tuple[float, float]:
         """Command (v, ω) for the current frame; returns what was sent after saturation."""
 
-    @abc.abstractmethod
+    @property
+    def frame(self) -> SensorFrame | None:
+        """The latest frame returned by `wait_frame`."""
+        return self._frame
+
     def stop(self) -> None:
         """Zero velocity now."""
+        self.set_velocity(0.0, 0.0)
 
     @abc.abstractmethod
     def close(self) -> None:

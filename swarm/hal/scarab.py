@@ -216,10 +216,6 @@ class ScarabHAL(RobotHAL):
         self._frame, self._frame_pose_count = frame, pose.count
         return frame
 
-    @property
-    def frame(self) -> SensorFrame | None:
-        return self._frame
-
     # --- motors -----------------------------------------------------------------------------------
 
     def set_velocity(self, v: float, w: float) -> tuple[float, float]:
@@ -229,9 +225,6 @@ class ScarabHAL(RobotHAL):
         self._moving = v != 0.0 or w != 0.0
         self._stopped_by_watchdog = False
         return v, w
-
-    def stop(self) -> None:
-        self.set_velocity(0.0, 0.0)
 
     def _watch(self) -> None:
         """Motor watchdog: no command for `watchdog` s after a motion → zero velocity, repeated

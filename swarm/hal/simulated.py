@@ -66,20 +66,12 @@ class SimulatedHAL(RobotHAL):
         self._frame = frame
         return frame
 
-    @property
-    def frame(self) -> SensorFrame | None:
-        """The latest frame returned by `wait_frame`."""
-        return self._frame
-
     def set_velocity(self, v: float, w: float) -> tuple[float, float]:
         v, w = self.limits.saturate(v, w)
         self._seq += 1
         tick = self._frame.tick if self._frame is not None else 0
         self._cmd.put(encode(MotorCommand(seq=self._seq, tick=tick, v=v, w=w)))
         return v, w
-
-    def stop(self) -> None:
-        self.set_velocity(0.0, 0.0)
 
     def close(self) -> None:
         try:
