@@ -68,8 +68,10 @@ class AgentCore:
         """Take a broadcast task; returns why it was rejected, or None (also for a repeat)."""
         if task.object.d_max < task.object.d_min:
             return "d_max < d_min"
-        if self.task is not None and task.seq <= self.task.seq:
-            return None  # an older or repeated broadcast
+        if self.task is not None and task.seq < self.task.seq:
+            return f"stale: seq {task.seq} < {self.task.seq}"
+        if self.task is not None and task.seq == self.task.seq:
+            return None  # the supervisor's periodic re-broadcast
         try:
             cage = Cage.for_object(
                 task.object.d_min,
@@ -258,7 +260,8 @@ class Agent:
         with self._cond:
             why = self.core.accept_task(task)
             if why is not None:
-                self.task_inbox.reject(key_expr, "invalid", why)
+                kind = "stale" if why.startswith("stale") else "invalid"
+                self.task_inbox.reject(key_expr, kind, why)
                 return
             self._cond.notify_all()
 

@@ -23,6 +23,9 @@ import zenoh
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1500
+# Reconnect to a lost router within half a second of its return (Zenoh's default back-off grows
+# to 4 s); the swarm's promise is to resume within 2 s of a router restart.
+RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
 
 T = TypeVar("T")
 log = logging.getLogger("swarm.bus")
@@ -44,7 +47,12 @@ def router_config(
     cfg = _base_config("router")
     cfg["listen"] = {"endpoints": [listen] if isinstance(listen, str) else list(listen)}
     if connect:
-        cfg["connect"] = {"endpoints": connect, "timeout_ms": -1, "exit_on_failure": False}
+        cfg["connect"] = {
+            "endpoints": connect,
+            "timeout_ms": -1,
+            "exit_on_failure": False,
+            "retry": RETRY,
+        }
     return zenoh.Config.from_json5(json.dumps(cfg))
 
 
@@ -52,7 +60,7 @@ def client_config(connect: str = DEFAULT_ENDPOINT, wait_for_router: bool = True)
     """A client of the router at `connect`. With `wait_for_router` it retries forever instead of
     failing when no router is there yet."""
     cfg = _base_config("client")
-    cfg["connect"] = {"endpoints": [connect]}
+    cfg["connect"] = {"endpoints": [connect], "retry": RETRY}
     if wait_for_router:
         cfg["connect"]["timeout_ms"] = -1
         cfg["connect"]["exit_on_failure"] = False
@@ -219,7 +227,8 @@ class Inbox(Generic[T]):
     """Decode and validate incoming payloads of one type; count and log (rate-limited) rejects.
 
     A rejected message is never applied: `decode` returns None and the reason is counted under
-    "<what>: <reason>", and logged at most once per `interval` seconds per key expression.
+    "<what> <reason>", and logged at most once per `interval` seconds per key expression and
+    reason.
     """
 
     kind: type[T]
@@ -227,7 +236,7 @@ class Inbox(Generic[T]):
     interval: float = 5.0
     rejected: Counter[str] = field(default_factory=Counter)
     _decoder: Any = None
-    _last_log: dict[str, float] = field(default_factory=dict)
+    _last_log: dict[tuple[str, str], float] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
@@ -250,10 +259,10 @@ class Inbox(Generic[T]):
         with self._lock:
             self.rejected[f"{name} {reason}"] += 1
             now = time.monotonic()
-            last = self._last_log.get(key_expr, -1e9)
+            last = self._last_log.get((key_expr, reason), -1e9)
             if now - last < self.interval:
                 return
-            self._last_log[key_expr] = now
+            self._last_log[(key_expr, reason)] = now
             total = sum(self.rejected.values())
         log.warning(
             "%s: dropped %s on %s (%s%s); %d rejected so far",

@@ -13,6 +13,12 @@ import msgspec
 import numpy as np
 from msgspec import Meta, Struct
 
+
+class Message(Struct, frozen=True, forbid_unknown_fields=True):
+    """Base of every bus message: a field this version does not know is an error, not ignored
+    (the sender speaks another version of the protocol, or is not one of ours)."""
+
+
 # Bounded floats: the bounds also reject NaN and ±inf (every comparison with NaN fails).
 Finite = Annotated[float, Meta(ge=-1e6, le=1e6)]
 Coordinate = Annotated[float, Meta(ge=-1e4, le=1e4)]  # metres
@@ -24,7 +30,7 @@ Count = Annotated[int, Meta(ge=0, le=2**62)]
 RobotKey = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_\-]{1,64}$")]
 
 
-class Pose2D(Struct, frozen=True):
+class Pose2D(Message, frozen=True):
     x: Coordinate
     y: Coordinate
     theta: Angle
@@ -33,7 +39,7 @@ class Pose2D(Struct, frozen=True):
 # --- HAL: robot <-> world ----------------------------------------------------------------------
 
 
-class MotorCommand(Struct, frozen=True):
+class MotorCommand(Message, frozen=True):
     """Differential-drive command (v, ω) for the tick it answers."""
 
     seq: Count
@@ -42,7 +48,7 @@ class MotorCommand(Struct, frozen=True):
     w: Speed
 
 
-class Odometry(Struct, frozen=True):
+class Odometry(Message, frozen=True):
     """Stepper odometry: the pose integrated from commanded wheel steps, and its rates."""
 
     x: Coordinate
@@ -52,7 +58,7 @@ class Odometry(Struct, frozen=True):
     w: Speed
 
 
-class LaserScan(Struct, frozen=True):
+class LaserScan(Message, frozen=True):
     """A Hokuyo URG-04LX-shaped scan (angles counter-clockwise seen from above, 0 = ahead)."""
 
     stamp: Time
@@ -64,12 +70,12 @@ class LaserScan(Struct, frozen=True):
     ranges: list[Finite]
 
 
-class Power(Struct, frozen=True):
+class Power(Message, frozen=True):
     voltage: Annotated[float, Meta(ge=0.0, le=100.0)]
     charge: Unit  # state of charge, 0..1
 
 
-class SensorFrame(Struct, frozen=True):
+class SensorFrame(Message, frozen=True):
     """What one robot's HAL receives each control period: only its own sensor data.
 
     `pose` is the overhead tracker's (noisy) pose of the robot's axle centre, `object` the
@@ -94,7 +100,7 @@ class SensorFrame(Struct, frozen=True):
 # --- Agents ------------------------------------------------------------------------------------
 
 
-class RobotState(Struct, frozen=True):
+class RobotState(Message, frozen=True):
     """What an agent publishes about itself every period (its neighbours' only source)."""
 
     seq: Count
@@ -119,7 +125,7 @@ TrajectoryKind = Literal["waypoint", "linear", "sinusoidal", "polyline"]
 Flag = Literal["idle", "start", "hold", "resume", "abort"]
 
 
-class ObjectSpec(Struct, frozen=True):
+class ObjectSpec(Message, frozen=True):
     """The task's three object parameters of §II-C (plus the enclosing radius, see eq 3)."""
 
     d_min: Annotated[float, Meta(gt=0.0, le=100.0)]
@@ -128,7 +134,7 @@ class ObjectSpec(Struct, frozen=True):
     enclosing_radius: Annotated[float, Meta(gt=0.0, le=100.0)] | None = None
 
 
-class Trajectory(Struct, frozen=True):
+class Trajectory(Message, frozen=True):
     """The object's reference trajectory c(t), anchored at `origin` at world time `t0`.
 
     Until anchored (origin/t0 None) the cage stays on the object. waypoint: straight to `goal`
@@ -151,7 +157,7 @@ class Trajectory(Struct, frozen=True):
     held_since: Time | None = None  # world time the current hold began, if holding
 
 
-class Task(Struct, frozen=True):
+class Task(Message, frozen=True):
     """The supervisor's broadcast: object parameters, trajectory and flag. No robot is named."""
 
     seq: Count
@@ -162,7 +168,7 @@ class Task(Struct, frozen=True):
     global_closure: bool | None = None  # the paper's hardware runs: closure decided globally
 
 
-class SupervisorControl(Struct, frozen=True):
+class SupervisorControl(Message, frozen=True):
     """Operator requests to the supervisor (dashboard, scripts): a flag and/or a new trajectory."""
 
     seq: Count
@@ -170,7 +176,7 @@ class SupervisorControl(Struct, frozen=True):
     trajectory: Trajectory | None = None
 
 
-class SupervisorAck(Struct, frozen=True):
+class SupervisorAck(Message, frozen=True):
     """Lockstep only: the supervisor has judged ground truth up to `judged` (-1: none yet) and the
     task in force is `task_seq`. The world waits for it, so task changes land on a fixed tick."""
 
@@ -178,7 +184,7 @@ class SupervisorAck(Struct, frozen=True):
     task_seq: Count
 
 
-class TaskStatus(Struct, frozen=True):
+class TaskStatus(Message, frozen=True):
     seq: Count
     stamp: Time
     phase: Literal[
@@ -197,7 +203,7 @@ class TaskStatus(Struct, frozen=True):
 # --- World ground truth (never read by agents) -------------------------------------------------
 
 
-class RobotTruth(Struct, frozen=True):
+class RobotTruth(Message, frozen=True):
     key: RobotKey
     x: Coordinate  # axle centre
     y: Coordinate
@@ -206,7 +212,7 @@ class RobotTruth(Struct, frozen=True):
     w: Speed
 
 
-class WorldTruth(Struct, frozen=True):
+class WorldTruth(Message, frozen=True):
     tick: Count
     stamp: Time
     clock: Literal["realtime", "lockstep"]
@@ -217,9 +223,10 @@ class WorldTruth(Struct, frozen=True):
     min_robot_gap: Finite  # smallest fender-to-fender distance, now (inf → 1e6 with < 2 robots)
     rejected: dict[str, Count] = {}  # malformed messages dropped, per reason
     dropped_robots: list[RobotKey] = []  # lockstep robots dropped for not answering
+    epoch: str = ""  # one per world process: a change means the world server restarted
 
 
-class WorldInfo(Struct, frozen=True):
+class WorldInfo(Message, frozen=True):
     """The world's static description (served on request): what the floor holds, for display."""
 
     object_name: str
@@ -230,7 +237,7 @@ class WorldInfo(Struct, frozen=True):
     seed: int = 0
 
 
-class LauncherCommand(Struct, frozen=True):
+class LauncherCommand(Message, frozen=True):
     """Operator requests to the launcher: start one more robot process, stop one, or (before the
     start) put another object on the floor."""
 
@@ -239,7 +246,7 @@ class LauncherCommand(Struct, frozen=True):
     object: str | None = None  # "torus", "L" or a path, with action "object"
 
 
-class WorldCommand(Struct, frozen=True):
+class WorldCommand(Message, frozen=True):
     """Admin requests to the world: add, remove or place (teleport) a robot body."""
 
     seq: Count

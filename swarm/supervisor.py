@@ -434,7 +434,9 @@ class Supervisor(SupervisorCore):
         self.states: dict[str, RobotState] = {}
         self.alive: set[str] = set()
         self._lock = threading.Lock()
-        self._inbox: queue.Queue[WorldTruth | SupervisorControl] = queue.Queue()
+        self._inbox: queue.Queue[WorldTruth | SupervisorControl | str] = queue.Queue()
+        self._epoch: str | None = None  # the world process whose truth this run follows
+        self._last_tick = -1
         self._history: dict[str, list[RobotState]] = {}  # last states per robot (lockstep)
         self._state_cond = threading.Condition(self._lock)
         self._status_seq = 0
@@ -456,9 +458,25 @@ class Supervisor(SupervisorCore):
     # --- bus ---------------------------------------------------------------------------------
 
     def _on_truth(self, sample: zenoh.Sample) -> None:
-        truth = self.truth_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
-        if truth is not None:
-            self._inbox.put(truth)
+        key_expr = str(sample.key_expr)
+        truth = self.truth_inbox.decode(key_expr, bus.payload_of(sample))
+        if truth is None:
+            return
+        with self._lock:
+            if self._epoch is None:
+                self._epoch = truth.epoch
+            elif truth.epoch != self._epoch:
+                # A new world process: a new floor. Ends the run (once) with a clear reason.
+                self._inbox.put(f"the world server restarted (epoch {self._epoch} → {truth.epoch})")
+                self._epoch = truth.epoch
+                return
+            if truth.tick <= self._last_tick:
+                self.truth_inbox.reject(
+                    key_expr, "stale", f"tick {truth.tick} <= {self._last_tick}"
+                )
+                return
+            self._last_tick = truth.tick
+        self._inbox.put(truth)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         key_expr = str(sample.key_expr)
@@ -469,6 +487,7 @@ class Supervisor(SupervisorCore):
         with self._lock:
             prev = self.states.get(robot)
             if prev is not None and state.seq <= prev.seq:
+                self.state_inbox.reject(key_expr, "stale", f"seq {state.seq} <= {prev.seq}")
                 return
             self.states[robot] = state
             hist = self._history.setdefault(robot, [])
@@ -620,7 +639,9 @@ class Supervisor(SupervisorCore):
                     item = self._inbox.get(timeout=0.05)
                 except queue.Empty:
                     item = None
-                if isinstance(item, SupervisorControl):
+                if isinstance(item, str):
+                    self._finish("failure", item)
+                elif isinstance(item, SupervisorControl):
                     self.apply_control(item)
                 elif item is not None:
                     self._clock = item.clock

@@ -13,9 +13,11 @@ import math
 import queue
 import threading
 import time
+import uuid
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import msgspec
 import numpy as np
 import zenoh
 
@@ -40,6 +42,9 @@ if TYPE_CHECKING:
 log = logging.getLogger("swarm.world")
 
 WATCHDOG_S = 0.5
+# A robot whose liveliness token goes is removed only if it stays gone this long: a router
+# restart takes every token away at once, and they come back as the sessions reconnect.
+DEPARTED_GRACE_S = 3.0
 EXPECT_RADIUS = 3.5  # lockstep barrier: robots within this distance (m, truth) are waited for
 
 
@@ -93,6 +98,8 @@ class WorldServer:
         self.latest: dict[str, _Latest] = {}
         self.answered: set[str] = set()  # robots that answered the current lockstep tick
         self.dropped: list[str] = []
+        self.epoch = uuid.uuid4().hex[:12]  # tells a restarted world server from this one
+        self._departing: dict[str, float] = {}  # robot → monotonic time its removal is due
         self.unknown_robot = 0
         self._cond = threading.Condition()
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -144,9 +151,13 @@ class WorldServer:
         if ack is None:
             return
         with self._cond:
-            if ack.judged >= self.judged:
-                self.judged, self.task_seq = ack.judged, ack.task_seq
-                self._cond.notify_all()
+            if ack.judged < self.judged:
+                self.ack_inbox.reject(
+                    str(sample.key_expr), "stale", f"judged {ack.judged} < {self.judged}"
+                )
+                return
+            self.judged, self.task_seq = ack.judged, ack.task_seq
+            self._cond.notify_all()
 
     def _on_supervisor_alive(self, sample: zenoh.Sample) -> None:
         with self._cond:
@@ -203,14 +214,26 @@ class WorldServer:
                 else:
                     log.warning("place request for unknown robot %r (or no pose) ignored", robot)
             elif kind in ("join", "add"):
+                if self._departing.pop(robot, None) is not None:
+                    log.info("robot %s is back within the grace period; its body stays", robot)
+                    with self._cond:
+                        self.latest.pop(robot, None)  # a restarted agent counts from 1 again
                 if robot not in self.world.robots and robot not in [j[0] for j in joins]:
                     joins.append((robot, pose))
             elif kind == "leave" and not self.remove_departed:
                 continue
+            elif kind == "leave" and robot in self.world.robots:
+                self._departing.setdefault(robot, time.monotonic() + DEPARTED_GRACE_S)
             elif robot in self.world.robots:
-                self._remove(robot, "left" if kind == "leave" else "removed")
+                self._remove(robot, "removed")
             elif kind == "remove":
                 log.warning("remove request for unknown robot %r ignored", robot)
+        now = time.monotonic()
+        for robot, due in list(self._departing.items()):
+            if now >= due:
+                del self._departing[robot]
+                if robot in self.world.robots:
+                    self._remove(robot, f"left (gone for {DEPARTED_GRACE_S:.0f} s)")
         # Sorted so that lockstep slots (spawn pose, noise stream) do not depend on arrival order.
         for robot, pose in sorted(joins, key=lambda j: j[0]) if batch_join else joins:
             with self._cond:
@@ -218,6 +241,10 @@ class WorldServer:
             if self.face is not None:
                 self.face.add(robot)
             log.info("robot %s joined (%d on the floor)", robot, len(self.world.robots))
+
+    def _departure_due(self) -> bool:
+        now = time.monotonic()
+        return any(now >= due for due in self._departing.values())
 
     def _remove(self, robot: str, why: str) -> None:
         with self._cond:
@@ -272,9 +299,12 @@ class WorldServer:
         )
         if self.face is not None:
             rejected.update(self.face.rejected())
+        truth = msgspec.structs.replace(
+            self.world.truth(self.clock, rejected, self.dropped), epoch=self.epoch
+        )
         self.session.put(
             self.keys.truth,
-            encode(self.world.truth(self.clock, rejected, self.dropped)),
+            encode(truth),
             congestion_control=self._congestion,  # lockstep: the supervisor must see every tick
         )
 
@@ -374,8 +404,8 @@ class WorldServer:
                     )
                     if not missing and not waiting_supervisor:
                         break
-                    if not self.events.empty():
-                        # A robot left or joined: drop leavers now so nobody waits for them.
+                    if not self.events.empty() or self._departure_due():
+                        # A robot joined, or one that left is past its grace: nobody waits for it.
                         self._cond.release()
                         try:
                             self._process_events(batch_join=True)

@@ -73,9 +73,14 @@ class SwarmRun:
             ),
         ]
         self._seq = 0
+        self.undecodable = 0
 
     def _add(self, into: list, dec: Any, sample: zenoh.Sample, tag: str | None = None) -> None:
-        msg = dec.decode(sample.payload.to_bytes())
+        try:
+            msg = dec.decode(sample.payload.to_bytes())
+        except msgspec.MsgspecError:
+            self.undecodable += 1  # a fuzzing test's junk
+            return
         with self._lock:
             into.append((tag, msg) if tag is not None else msg)
 
