@@ -2,7 +2,9 @@
 
 import math
 import re
+import signal
 import threading
+import time
 
 import msgspec
 import pytest
@@ -12,6 +14,7 @@ from swarm import bus
 from swarm.inprocess import run_inprocess
 from swarm.messages import MotorCommand
 from swarm.scenario import Scenario
+from tests.conftest import free_port
 from tests.fuzzer import Fuzzer
 from tests.swarm_run import SwarmRun
 
@@ -121,3 +124,106 @@ def test_fuzzing_every_key_changes_nothing(swarm, procs, router):
     # At most one line per key and reason per 5 s: 11 keys, 5 reasons.
     assert lines <= 11 * 5 * (data["wall_time"] / 5 + 2), lines
     print(f"fuzz: sent {dict(fuzzer.sent)}; world rejected {rejected}; agent r01 logged {lines}")
+
+
+def test_killed_robots_are_survived(swarm):
+    # Six on the tube with the chord rule's n_min = 4 [A7]: killing two during TRANSPORT opens
+    # gaps the object could pass through; the four left re-cage and finish.
+    run = swarm(
+        object="torus",
+        robots=6,
+        trajectory="linear",
+        length=2.0,
+        controller={"n_min_rule": "chord"},
+        clock="lockstep",
+        seed=1,
+        duration=300.0,
+    )
+    run.start(6)
+    run.wait_for(
+        lambda: (s := run.latest_status()) and s.modes.get("TRANSPORT", 0) == 6,
+        200,
+        "every robot in TRANSPORT",
+    )
+    killed_at = run.latest_status().stamp
+    run.kill_agent("r01")
+    run.kill_agent("r04")
+    data = run.wait_report(280)
+    assert data["success"] and data["overlaps"] == 0, data
+    after = [k for k, s in run.states if s.stamp > killed_at + 5.0]
+    assert after and not {"r01", "r04"} & set(after)
+    print(f"killed 2 of 6 at t={killed_at:.1f} s: success at {data['t_success']:.1f} s")
+
+
+def test_realtime_faults_hung_robot_router_restart_and_dashboard(swarm, procs, router):
+    """Realtime, six robots: the dashboard is killed (nobody notices), a robot hangs (SIGSTOP:
+    its token stays until the lease runs out) and the router is killed and restarted. The task
+    still succeeds."""
+    run = swarm(
+        object="torus",
+        robots=6,
+        clock="realtime",
+        seed=1,
+        duration=400.0,
+        trajectory="waypoint",
+        goal=[1.0, 0.6],
+    )
+    run.start(6)
+    dashboard = procs.start(
+        "dashboard",
+        "dashboard",
+        "--connect",
+        router,
+        "--run",
+        run.run,
+        "--port",
+        str(free_port()),
+    )
+    run.wait_for(
+        lambda: (s := run.latest_status()) and s.modes.get("TRANSPORT", 0) == 6,
+        200,
+        "every robot in TRANSPORT",
+    )
+    dashboard.send_signal(signal.SIGKILL)
+    dashboard.wait()
+
+    # A hung robot: neighbours and supervisor drop it when its liveliness lease runs out.
+    hung = run.agents["r05"]
+    hung.send_signal(signal.SIGSTOP)
+    stopped = time.monotonic()
+    run.wait_for(
+        lambda: (s := run.latest_status()) and s.robots_alive == 5, 5.0, "the hung robot dropped"
+    )
+    dropped_after = time.monotonic() - stopped
+    assert dropped_after <= 2.5, dropped_after  # lease 1.5 s, status every 0.5 s
+    hung.send_signal(signal.SIGKILL)
+    hung.wait()
+
+    # The router dies and comes back on the same endpoint.
+    procs.procs["router"].send_signal(signal.SIGKILL)
+    procs.procs["router"].wait()
+    time.sleep(2.0)
+    with run._lock:
+        n_status, n_states = len(run.status), len(run.states)
+    procs.start("router", "router", "--listen", router)
+    restarted = time.monotonic()
+
+    def resumed():
+        with run._lock:
+            robots = {k for k, _ in run.states[n_states:]}
+            return len(run.status) > n_status and robots >= {f"r{i:02d}" for i in range(5)}
+
+    run.wait_for(resumed, 10.0, "status and every robot's state after the router restart")
+    resumed_after = time.monotonic() - restarted
+    assert resumed_after <= 2.0, resumed_after
+
+    data = run.wait_report(300)
+    assert data["success"] and data["overlaps"] == 0, data
+    world_log = procs.log(f"world-{run.run}")
+    assert "r00 left" not in world_log and "r01 left" not in world_log  # bodies kept
+    for name in (f"supervisor-{run.run}", f"world-{run.run}", "agent-r00"):
+        assert "Traceback" not in procs.log(name), name
+    print(
+        f"hung robot dropped after {dropped_after:.2f} s; swarm resumed "
+        f"{resumed_after:.2f} s after the router restart; success at {data['t_success']:.1f} s"
+    )

@@ -119,33 +119,6 @@ def test_six_robots_carry_the_l_to_a_waypoint(swarm):
     assert data["goal_corrections"] >= 1
 
 
-def test_a_robot_killed_in_transport_is_survived(swarm):
-    # Five on the tube, n_min = 4 by the chord rule [A7]: killing one opens a gap the object
-    # passes through, so the neighbours regress; the four left re-cage and finish.
-    run = swarm(
-        object="torus",
-        robots=5,
-        trajectory="linear",
-        length=2.0,
-        controller={"n_min_rule": "chord"},
-        **LOCKSTEP,
-    )
-    run.start(5)
-    run.wait_phase({"transport"}, 200)
-    run.wait_for(
-        lambda: (s := run.latest_status()) and s.modes.get("TRANSPORT", 0) == 5,
-        60,
-        "every robot in TRANSPORT",
-    )
-    killed_at = run.latest_status().stamp
-    run.kill_agent("r03")
-    data = run.wait_report(280)
-    assert data["success"], data
-    after = [(k, s) for k, s in run.states if s.stamp > killed_at]
-    assert all(k != "r03" for k, _ in after[50:])
-    assert data["mode_regressions"] >= 1  # the neighbours noticed the hole and re-caged
-
-
 def test_late_robot_gets_the_task_in_realtime(swarm):
     run = swarm(object="torus", robots=0, clock="realtime", seed=2, duration=600.0)
     run.start_world()
