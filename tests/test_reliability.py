@@ -11,8 +11,10 @@ import pytest
 import zenoh
 
 from swarm import bus
+from swarm.hal import ros_interface as ri
 from swarm.inprocess import run_inprocess
 from swarm.messages import MotorCommand
+from swarm.ros2 import deserialize
 from swarm.scenario import Scenario
 from tests.conftest import free_port
 from tests.fuzzer import Fuzzer
@@ -227,3 +229,63 @@ def test_realtime_faults_hung_robot_router_restart_and_dashboard(swarm, procs, r
         f"hung robot dropped after {dropped_after:.2f} s; swarm resumed "
         f"{resumed_after:.2f} s after the router restart; success at {data['t_success']:.1f} s"
     )
+
+
+def test_world_server_death_stops_motors_and_its_return_ends_the_run_cleanly(swarm, procs):
+    """SCARAB HAL over the world's ROS 2 face: when the world dies, every robot's motor watchdog
+    sends zero; when a new world comes up, the supervisor ends the run with a clear reason."""
+    run = swarm(object="torus", robots=5, clock="realtime", seed=1, duration=400.0)
+    twists: dict[str, tuple[float, float, float]] = {}
+
+    def on_twist(sample):
+        robot = str(sample.key_expr).split("/")[1]
+        msg = deserialize(sample.payload.to_bytes(), ri.TWIST)
+        twists[robot] = (time.monotonic(), msg.linear.x, msg.angular.z)
+
+    sub = run.session.declare_subscriber("0/*/cmd_vel/**", on_twist)
+    world_args = ["world", *run.common(), "--ros2"]
+    procs.start("world", *world_args)
+    run.start_supervisor()
+    for i in range(5):
+        key = f"r{i:02d}"
+        run.agents[key] = procs.start(
+            f"agent-{key}", "agent", *run.common(), "--key", key, "--hal", "scarab"
+        )
+    try:
+        run.wait_phase({"surround", "transport"}, 120)
+        assert any(v != 0.0 for _, v, _ in twists.values())
+        procs.procs["world"].send_signal(signal.SIGKILL)
+        procs.procs["world"].wait()
+        killed = time.monotonic()
+        time.sleep(2.0)
+        for robot, (t, v, w) in twists.items():
+            assert t > killed and (v, w) == (0.0, 0.0), (robot, t - killed, v, w)
+        for key, proc in run.agents.items():
+            assert proc.poll() is None, key
+        assert "motors stopped (watchdog)" in procs.log("agent-r00")
+
+        procs.start("world", *world_args)  # a new world: a new floor
+        data = run.wait_report(60)
+    finally:
+        sub.undeclare()
+    assert data["phase"] == "failure" and "world server restarted" in data["reason"], data
+    assert run.supervisor.returncode == 0
+    for key, proc in run.agents.items():
+        assert proc.poll() is None, key
+    print(f"world killed: every robot sent zero; the run ended: {data['reason']}")
+
+
+def test_two_runs_on_one_router_never_meet(swarm):
+    """Same robot keys, same seed, one router, at the same time: each run is exactly the run it
+    is alone (lockstep makes any cross-talk visible as a different trajectory)."""
+    scenario = dict(
+        object="torus", robots=4, clock="lockstep", seed=3, duration=50.0, trajectory="sinusoidal"
+    )
+    alone, _ = run_inprocess(Scenario(**scenario))
+    runs = [swarm(suffix, **scenario) for suffix in ("a", "b")]
+    for run in runs:
+        run.start(4)
+    reports = [run.wait_report(200) for run in runs]
+    for data in reports:
+        for key in ("phase", "t_first_closure", "rmse", "mode_regressions", "sim_time"):
+            assert data[key] == pytest.approx(alone[key]), key
