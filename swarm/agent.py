@@ -260,8 +260,10 @@ class Agent:
         with self._cond:
             why = self.core.accept_task(task)
             if why is not None:
-                kind = "stale" if why.startswith("stale") else "invalid"
-                self.task_inbox.reject(key_expr, kind, why)
+                if why.startswith("stale: "):
+                    self.task_inbox.reject(key_expr, "stale", why.removeprefix("stale: "))
+                else:
+                    self.task_inbox.reject(key_expr, "invalid", why)
                 return
             self._cond.notify_all()
 

@@ -21,6 +21,8 @@ from typing import Any, Generic, TypeVar
 import msgspec
 import zenoh
 
+from swarm import security
+
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1500
 # Reconnect to a lost router within half a second of its return (Zenoh's default back-off grows
@@ -39,6 +41,12 @@ def _base_config(mode: str) -> dict[str, Any]:
     }
 
 
+def _config(cfg: dict[str, Any]) -> zenoh.Config:
+    """A Zenoh config, with TLS, authentication and access control when $SWARM_SECURITY names
+    a security file (swarm/security.py)."""
+    return zenoh.Config.from_json5(json.dumps(security.apply(cfg, security.load())))
+
+
 def router_config(
     listen: str | list[str] = DEFAULT_ENDPOINT, connect: list[str] | None = None
 ) -> zenoh.Config:
@@ -53,7 +61,7 @@ def router_config(
             "exit_on_failure": False,
             "retry": RETRY,
         }
-    return zenoh.Config.from_json5(json.dumps(cfg))
+    return _config(cfg)
 
 
 def client_config(connect: str = DEFAULT_ENDPOINT, wait_for_router: bool = True) -> zenoh.Config:
@@ -64,7 +72,7 @@ def client_config(connect: str = DEFAULT_ENDPOINT, wait_for_router: bool = True)
     if wait_for_router:
         cfg["connect"]["timeout_ms"] = -1
         cfg["connect"]["exit_on_failure"] = False
-    return zenoh.Config.from_json5(json.dumps(cfg))
+    return _config(cfg)
 
 
 def open_client(connect: str, role: str, wait_for_router: bool = True) -> zenoh.Session:

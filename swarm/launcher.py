@@ -55,14 +55,22 @@ class ProcessGroup:
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.started: list[tuple[str, subprocess.Popen[bytes]]] = []
 
-    def start(self, name: str, argv: list[str], module: str = "swarm") -> subprocess.Popen[bytes]:
-        """Run `python -m MODULE ARGV`, its output appended to FOLDER/NAME.log."""
+    def start(
+        self,
+        name: str,
+        argv: list[str],
+        module: str = "swarm",
+        env: dict[str, str] | None = None,
+    ) -> subprocess.Popen[bytes]:
+        """Run `python -m MODULE ARGV` (with `env` over this process's environment), its output
+        appended to FOLDER/NAME.log."""
         out = open(self.folder / f"{name}.log", "ab")
         proc = subprocess.Popen(
             [sys.executable, "-m", module, *argv],
             stdout=out,
             stderr=subprocess.STDOUT,
             stdin=subprocess.DEVNULL,
+            env={**os.environ, **env} if env else None,
         )
         out.close()
         self.procs[name] = proc

@@ -8,8 +8,10 @@ from swarm.launcher import ProcessGroup
 
 
 class Procs(ProcessGroup):
-    def start(self, name: str, *argv: str) -> subprocess.Popen[bytes]:  # type: ignore[override]
-        return super().start(name, list(argv))
+    def start(  # type: ignore[override]
+        self, name: str, *argv: str, env: dict[str, str] | None = None
+    ) -> subprocess.Popen[bytes]:
+        return super().start(name, list(argv), env=env)
 
     @property
     def last(self) -> subprocess.Popen[bytes]:

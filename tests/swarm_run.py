@@ -47,6 +47,7 @@ class SwarmRun:
         self.scenario = path
         self.report = folder / f"{run}-report.json"
         self.agents: dict[str, Any] = {}
+        self.env: dict[str, dict[str, str]] = {}  # per role ("world", "supervisor") or robot key
         self.session = zenoh.open(bus.client_config(router))
         self.status: list[TaskStatus] = []
         self.states: list[tuple[str, RobotState]] = []
@@ -88,7 +89,9 @@ class SwarmRun:
         return ["--connect", self.router, "--run", self.run, "--scenario", str(self.scenario)]
 
     def start_world(self) -> None:
-        self.world = self.procs.start(f"world-{self.run}", "world", *self.common(), "--supervised")
+        self.world = self.procs.start(
+            f"world-{self.run}", "world", *self.common(), "--supervised", env=self.env.get("world")
+        )
 
     def start_supervisor(self, *extra: str) -> None:
         self.supervisor = self.procs.start(
@@ -99,10 +102,13 @@ class SwarmRun:
             str(self.report),
             "--exit-when-done",
             *extra,
+            env=self.env.get("supervisor"),
         )
 
     def start_agent(self, key: str) -> None:
-        self.agents[key] = self.procs.start(f"agent-{key}", "agent", *self.common(), "--key", key)
+        self.agents[key] = self.procs.start(
+            f"agent-{key}", "agent", *self.common(), "--key", key, env=self.env.get(key)
+        )
 
     def start(self, robots: int) -> None:
         self.start_world()

@@ -1,0 +1,154 @@
+"""Security for deployments beyond one machine: TLS, user/password authentication and ACLs.
+
+Every process reads one security file, named by the `SWARM_SECURITY` environment variable (TOML;
+paths relative to the file):
+
+```toml
+user = "r01"              # this process's credential
+password = "..."
+root_ca = "ca.pem"        # clients: the CA that signed the router's certificate
+
+[router]                  # routers only
+certificate = "router.pem"
+private_key = "router-key.pem"
+dictionary = "users.txt"  # user:password lines
+[router.roles]            # user → role: supervisor, world, dashboard, launcher, monitor, robot
+supervisor = "supervisor"
+r01 = "robot"             # a robot may publish only under its own key: swarm/*/robot/r01/**
+```
+
+The router enforces the roles with Zenoh's access control, default deny. Everyone may subscribe,
+query and receive. Only the roles below may publish, declare queryables, reply or hold liveliness
+tokens, each on its own keys (`ROLE_RIGHTS`). Without the variable nothing changes: loopback
+deployments stay open.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+ENV = "SWARM_SECURITY"
+ROLES = ("supervisor", "world", "dashboard", "launcher", "monitor", "robot")
+PUBLISH = ["put", "delete", "liveliness_token", "declare_queryable", "reply"]
+LISTEN = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query"]
+EVERY = [*PUBLISH, *LISTEN]
+
+ANSWER = ["declare_queryable", "reply"]
+
+# What each role may send (ingress), under every run: (messages, key expressions); `{key}` is a
+# robot's own key.
+ROLE_RIGHTS: dict[str, list[tuple[list[str], list[str]]]] = {
+    "supervisor": [(PUBLISH, ["swarm/*/task", "swarm/*/status", "swarm/*/supervisor/**"])],
+    "world": [(PUBLISH, ["swarm/*/robot/*/sensors", "swarm/*/world/**"])],
+    "dashboard": [(["put"], ["swarm/*/supervisor/control"])],
+    "launcher": [(PUBLISH, ["swarm/*/launcher/**"])],
+    "monitor": [],
+    # A robot publishes under its own key, and answers task queries (late joiners, a restarted
+    # supervisor) without being able to broadcast a task.
+    "robot": [(PUBLISH, ["swarm/*/robot/{key}/**"]), (ANSWER, ["swarm/*/task"])],
+}
+
+
+def load(path: str | Path | None = None) -> dict[str, Any] | None:
+    """The security file named by `path` or $SWARM_SECURITY, paths made absolute; None if
+    neither is set. Errors name the file and the key."""
+    path = path or os.environ.get(ENV)
+    if not path:
+        return None
+    path = Path(path)
+    data = tomllib.loads(path.read_text())
+    known = {"user", "password", "root_ca", "router"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"{path}: unknown keys {unknown} (known: {sorted(known)})")
+
+    def absolute(value: str) -> str:
+        return str(value if Path(value).is_absolute() else (path.parent / value).resolve())
+
+    if "root_ca" in data:
+        data["root_ca"] = absolute(data["root_ca"])
+    router = data.get("router", {})
+    for key in ("certificate", "private_key", "dictionary"):
+        if key in router:
+            router[key] = absolute(router[key])
+    for user, role in router.get("roles", {}).items():
+        if role not in ROLES:
+            raise ValueError(f"{path}: role of {user!r} must be one of {ROLES}, got {role!r}")
+    return data
+
+
+def apply(cfg: dict[str, Any], security: dict[str, Any] | None) -> dict[str, Any]:
+    """Add TLS, authentication and (routers) access control to a Zenoh config dict."""
+    if security is None:
+        return cfg
+    transport = cfg.setdefault("transport", {})
+    link = transport.setdefault("link", {})
+    if cfg["mode"] == "router":
+        router = security.get("router")
+        if not router:
+            raise ValueError(f"the security file has no [router] table (${ENV})")
+        link["tls"] = {
+            "listen_certificate": router["certificate"],
+            "listen_private_key": router["private_key"],
+            **({"root_ca_certificate": security["root_ca"]} if "root_ca" in security else {}),
+        }
+        transport["auth"] = {"usrpwd": {"dictionary_file": router["dictionary"]}}
+        if "user" in security:  # how this router presents itself to the routers it connects to
+            transport["auth"]["usrpwd"].update(user=security["user"], password=security["password"])
+        cfg["access_control"] = access_control(router.get("roles", {}))
+    else:
+        if "root_ca" in security:
+            link["tls"] = {"root_ca_certificate": security["root_ca"]}
+        transport["auth"] = {"usrpwd": {"user": security["user"], "password": security["password"]}}
+    return cfg
+
+
+def access_control(roles: dict[str, str]) -> dict[str, Any]:
+    """Zenoh's access_control block for `roles` (user → role): default deny; anyone
+    authenticated listens and receives; each user publishes only on its role's keys."""
+    rules: list[dict[str, Any]] = [
+        {
+            "id": "listen",
+            "permission": "allow",
+            "flows": ["ingress"],
+            "messages": LISTEN,
+            "key_exprs": ["swarm/**"],
+        },
+        {
+            "id": "receive",
+            "permission": "allow",
+            "flows": ["egress"],
+            "messages": EVERY,
+            "key_exprs": ["**"],
+        },
+    ]
+    subjects: list[dict[str, Any]] = [{"id": "everyone", "usernames": sorted(roles)}]
+    policies: list[dict[str, Any]] = [
+        {"id": "everyone", "rules": ["listen", "receive"], "subjects": ["everyone"]}
+    ]
+    for user, role in sorted(roles.items()):
+        ids = []
+        for i, (messages, keys) in enumerate(ROLE_RIGHTS[role]):
+            ids.append(f"{user}-{i}")
+            rules.append(
+                {
+                    "id": ids[-1],
+                    "permission": "allow",
+                    "flows": ["ingress"],
+                    "messages": messages,
+                    "key_exprs": [k.format(key=user) for k in keys],
+                }
+            )
+        if ids:
+            subjects.append({"id": f"user-{user}", "usernames": [user]})
+            policies.append({"id": f"user-{user}", "rules": ids, "subjects": [f"user-{user}"]})
+    return {
+        "enabled": True,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    }
