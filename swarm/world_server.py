@@ -104,6 +104,7 @@ class WorldServer:
         self._cond = threading.Condition()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._last_scan_time = -1e9
+        self._frames: dict[str, bytes] = {}  # this tick's encoded frames, by robot
         # With a ROS 2 config the robots' sensors and motors are ROS 2 topics (world_ros2.py).
         self.ros2 = ros2
         # Off: the world plays the lab only (robots and motion capture, over ROS 2), and the
@@ -288,8 +289,14 @@ class WorldServer:
             expect_from=expect_from,
             task_seq=self.task_seq if lockstep and self.supervised else 0,
         )
-        for robot, frame in frames.items():
-            self._publisher(robot).put(encode(frame))
+        self._frames = {robot: encode(frame) for robot, frame in frames.items()}
+        for robot, payload in self._frames.items():
+            self._publisher(robot).put(payload)
+
+    def _awaited(self) -> set[str]:
+        """Lockstep: the robots this tick waits for, those on the floor that were sent its frame
+        (one that joins during the tick gets its first frame next tick)."""
+        return set(self.world.robots) & set(self._frames)
 
     def _publish_truth(self) -> None:
         if not self.publish_truth:
@@ -396,7 +403,7 @@ class WorldServer:
             deadline = time.monotonic() + self.lockstep_timeout
             with self._cond:
                 while not stop.is_set():
-                    missing = set(self.world.robots) - self.answered
+                    missing = self._awaited() - self.answered
                     waiting_supervisor = (
                         self.supervised
                         and self.supervisor_present
@@ -416,7 +423,7 @@ class WorldServer:
                     if remaining <= 0:
                         break
                     self._cond.wait(min(remaining, 0.1))
-                missing = set(self.world.robots) - self.answered
+                missing = self._awaited() - self.answered
             if stop.is_set():
                 break
             if self.supervised and self.supervisor_present and self.judged < self.world.tick:
@@ -436,8 +443,9 @@ class WorldServer:
                 self._remove(robot, "dropped")
             with self._cond:
                 for robot in self.world.robots:
-                    cmd = self.latest[robot].cmd
-                    self.world.set_command(robot, cmd.v, cmd.w)
+                    latest = self.latest.get(robot)  # None: joined during this tick, stands
+                    v, w = (latest.cmd.v, latest.cmd.w) if latest is not None else (0.0, 0.0)
+                    self.world.set_command(robot, v, w)
                 answered_last = set(self.answered)
                 self.world.step()
 

@@ -11,6 +11,7 @@ import pytest
 import zenoh
 
 from swarm import bus
+from swarm.behaviors import Mode
 from swarm.hal import ros_interface as ri
 from swarm.inprocess import run_inprocess
 from swarm.messages import MotorCommand
@@ -289,3 +290,28 @@ def test_two_runs_on_one_router_never_meet(swarm):
     for data in reports:
         for key in ("phase", "t_first_closure", "rmse", "mode_regressions", "sim_time"):
             assert data[key] == pytest.approx(alone[key]), key
+
+
+def test_a_robot_added_mid_task_joins_the_cage(swarm):
+    run = swarm(
+        object="torus",
+        robots=6,
+        clock="lockstep",
+        seed=1,
+        duration=300.0,
+        trajectory="waypoint",
+        goal=[1.0, 0.6],
+    )
+    run.start(6)
+    run.wait_for(
+        lambda: (s := run.latest_status()) and s.modes.get("TRANSPORT", 0) == 6,
+        200,
+        "every robot in TRANSPORT",
+    )
+    joined_at = run.latest_status().stamp
+    run.start_agent("r06")
+    data = run.wait_report(280)
+    assert data["success"] and data["overlaps"] == 0, data
+    modes = {s.mode for k, s in run.states if k == "r06"}
+    assert Mode.TRANSPORT in modes, modes  # it found the cage, joined it and carried
+    print(f"r06 joined at t={joined_at:.1f} s; success at {data['t_success']:.1f} s")
