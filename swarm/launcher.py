@@ -17,14 +17,14 @@ import sys
 import threading
 import time
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import msgspec
 import zenoh
 
-from swarm import bus
+from swarm import bus, security
 from swarm.messages import LauncherCommand, TaskStatus
 from swarm.scenario import Scenario
 
@@ -119,6 +119,7 @@ HOST_KEYS = {
     "scenario": str,
     "dashboard_port": int,
     "tracker_smoothing": float,
+    "security": dict,
 }
 
 
@@ -136,6 +137,14 @@ class HostPlan:
     hal_config: str | None = None
     ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
     tracker_smoothing: float = 0.0
+    # Role (router, world, tracker, supervisor, dashboard, launcher, agents) → security file;
+    # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/security.py).
+    security: dict[str, str] = field(default_factory=dict)
+
+    def env(self, role: str, key: str = "") -> dict[str, str] | None:
+        """The environment that gives one process its own credential, if any."""
+        path = self.security.get(role)
+        return {security.ENV: path.format(key=key)} if path else None
 
 
 def load_host_config(path: str | Path) -> dict[str, Any]:
@@ -152,6 +161,10 @@ def load_host_config(path: str | Path) -> dict[str, Any]:
     for key in ("hal_config", "ros2_config", "scenario"):
         if key in data and not Path(data[key]).is_absolute():
             data[key] = str((path.parent / data[key]).resolve())
+    for role, file in data.get("security", {}).items():
+        if role not in (*ROLES, "launcher"):
+            raise ValueError(f"{path}: [security] {role!r} is not a role ({list(ROLES)})")
+        data["security"][role] = file if Path(file).is_absolute() else str(path.parent / file)
     return data
 
 
@@ -196,6 +209,7 @@ def host_plan(args: argparse.Namespace, sc: Scenario, host: dict[str, Any]) -> H
         hal_config=pick("hal_config", None),
         ros2_config=pick("ros2_config", None),
         tracker_smoothing=float(pick("tracker_smoothing", 0.0)),
+        security=dict(host.get("security", {})),
     )
 
 
@@ -237,7 +251,9 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                 router_args += ["--listen", ep]
             for peer in plan.peers:
                 router_args += ["--peer", peer]
-            group.start("router", router_args)
+            group.start("router", router_args, env=plan.env("router"))
+        if plan.env("launcher"):
+            os.environ.update(plan.env("launcher") or {})  # this process's own session
         session = bus.open_client(endpoint, "up")
         requests: list[LauncherCommand] = []
         launcher_inbox = bus.Inbox(LauncherCommand, "up")
@@ -253,11 +269,15 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
         ready = session.liveliness().declare_token(bus.Keys(run).launcher_alive)
         if "world" in roles:
-            group.start("world", world_args)
+            group.start("world", world_args, env=plan.env("world"))
         if "tracker" in roles:
             tracker_config = plan.ros2_config or plan.hal_config
             tracker_args = ["tracker", *common, "--smoothing", str(plan.tracker_smoothing)]
-            group.start("tracker", tracker_args + ["--ros2", tracker_config] * bool(tracker_config))
+            group.start(
+                "tracker",
+                tracker_args + ["--ros2", tracker_config] * bool(tracker_config),
+                env=plan.env("tracker"),
+            )
         dashboard = "dashboard" in roles
         exit_when_done = args.exit_when_done or not dashboard
         sup_args = ["supervisor", *common, "--report", str(report)]
@@ -268,20 +288,26 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         if args.wait_start:
             sup_args.append("--wait-start")
         if "supervisor" in roles:
-            group.start("supervisor", sup_args)
+            group.start("supervisor", sup_args, env=plan.env("supervisor"))
         agents: list[str] = []
         keys = list(plan.robot_keys) if "agents" in roles else []
 
         def add_agent(key: str | None = None) -> None:
             name = f"agent-{len(agents):03d}"
             key = key or f"r{len(agents):03d}"
-            group.start(name, ["agent", *common, "--key", key, *agent_extra])
+            group.start(
+                name, ["agent", *common, "--key", key, *agent_extra], env=plan.env("agents", key)
+            )
             agents.append(name)
 
         for key in keys:
             add_agent(key)
         if dashboard:
-            group.start("dashboard", dashboard_args(endpoint, run, args.dashboard_port))
+            group.start(
+                "dashboard",
+                dashboard_args(endpoint, run, args.dashboard_port),
+                env=plan.env("dashboard"),
+            )
             print(f"dashboard: http://127.0.0.1:{args.dashboard_port}", flush=True)
         announced_end = False
         t0 = time.monotonic()
@@ -313,9 +339,9 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                         continue
                     sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
                     group.stop(["world", "supervisor"])
-                    group.start("world", world_args)
+                    group.start("world", world_args, env=plan.env("world"))
                     if "supervisor" in roles:
-                        group.start("supervisor", sup_args)
+                        group.start("supervisor", sup_args, env=plan.env("supervisor"))
                     print(f"object is now {sc.object}", flush=True)
                 elif running:
                     group.stop([running[-1]])

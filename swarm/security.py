@@ -31,24 +31,32 @@ from pathlib import Path
 from typing import Any
 
 ENV = "SWARM_SECURITY"
-ROLES = ("supervisor", "world", "dashboard", "launcher", "monitor", "robot")
+ROLES = ("supervisor", "world", "tracker", "dashboard", "launcher", "monitor", "robot")
 PUBLISH = ["put", "delete", "liveliness_token", "declare_queryable", "reply"]
 LISTEN = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query"]
 EVERY = [*PUBLISH, *LISTEN]
 
 ANSWER = ["declare_queryable", "reply"]
 
+# The ROS 2 side (swarm/ros2.py, rmw_zenoh layout, any domain): a robot's topics are
+# `<domain>/<key>/...` and its entities' liveliness tokens carry its namespace `%<key>` as the
+# seventh chunk. The world's ROS 2 face and the tracker publish the lab's side of them (default
+# topic names).
+ROS_ROBOT = ["*/{key}/**", "@ros2_lv/*/*/*/*/*/*/%{key}/**"]
+ROS_LAB = ["*/*/odom/**", "*/*/scan/**", "*/*/battery_state/**", "*/*/pose/**", "*/object/**"]
+
 # What each role may send (ingress), under every run: (messages, key expressions); `{key}` is a
 # robot's own key.
 ROLE_RIGHTS: dict[str, list[tuple[list[str], list[str]]]] = {
     "supervisor": [(PUBLISH, ["swarm/*/task", "swarm/*/status", "swarm/*/supervisor/**"])],
-    "world": [(PUBLISH, ["swarm/*/robot/*/sensors", "swarm/*/world/**"])],
+    "world": [(PUBLISH, ["swarm/*/robot/*/sensors", "swarm/*/world/**", *ROS_LAB, "@ros2_lv/**"])],
+    "tracker": [(PUBLISH, ["swarm/*/world/**", "@ros2_lv/**"])],
     "dashboard": [(["put"], ["swarm/*/supervisor/control"])],
     "launcher": [(PUBLISH, ["swarm/*/launcher/**"])],
     "monitor": [],
     # A robot publishes under its own key, and answers task queries (late joiners, a restarted
     # supervisor) without being able to broadcast a task.
-    "robot": [(PUBLISH, ["swarm/*/robot/{key}/**"]), (ANSWER, ["swarm/*/task"])],
+    "robot": [(PUBLISH, ["swarm/*/robot/{key}/**", *ROS_ROBOT]), (ANSWER, ["swarm/*/task"])],
 }
 
 
@@ -115,7 +123,7 @@ def access_control(roles: dict[str, str]) -> dict[str, Any]:
             "permission": "allow",
             "flows": ["ingress"],
             "messages": LISTEN,
-            "key_exprs": ["swarm/**"],
+            "key_exprs": ["**"],
         },
         {
             "id": "receive",

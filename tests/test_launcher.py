@@ -159,3 +159,25 @@ def test_deployment_examples_are_valid(tmp_path):
     bad.write_text('roles = "agents"\n')
     with pytest.raises(ValueError, match="roles must be a list"):
         load_host_config(bad)
+
+
+def test_each_process_gets_its_own_credential(tmp_path):
+    import argparse
+
+    from swarm import security
+    from swarm.launcher import host_plan, load_host_config
+    from swarm.scenario import Scenario
+
+    path = tmp_path / "host.toml"
+    path.write_text(
+        'robot_keys = ["r01", "r02"]\n'
+        '[security]\nagents = "robot-{key}.toml"\nsupervisor = "/etc/swarm/supervisor.toml"\n'
+    )
+    args = argparse.Namespace(run="demo", no_dashboard=True, port=None)
+    plan = host_plan(args, Scenario(), load_host_config(path))
+    assert plan.env("agents", "r02") == {security.ENV: str(tmp_path / "robot-r02.toml")}
+    assert plan.env("supervisor") == {security.ENV: "/etc/swarm/supervisor.toml"}
+    assert plan.env("world") is None
+    path.write_text('[security]\nrobots = "x.toml"\n')
+    with pytest.raises(ValueError, match="robots"):
+        load_host_config(path)

@@ -199,6 +199,12 @@ def test_realtime_faults_hung_robot_router_restart_and_dashboard(swarm, procs, r
     )
     dropped_after = time.monotonic() - stopped
     assert dropped_after <= 2.5, dropped_after  # lease 1.5 s, status every 0.5 s
+    with run._lock:
+        before = len(run.states)
+    time.sleep(1.0)
+    with run._lock:
+        later = run.states[before:]
+    assert later and all("r05" not in (s.i_plus, s.i_minus) for _, s in later)  # neighbours too
     hung.send_signal(signal.SIGKILL)
     hung.wait()
 

@@ -15,9 +15,11 @@ import pytest
 import zenoh
 
 from swarm import bus, security
+from swarm.hal import ros_interface as ri
 from swarm.inprocess import run_inprocess
 from swarm.launcher import free_port
 from swarm.messages import ObjectSpec, RobotState, Task, Trajectory, encode
+from swarm.ros2 import deserialize, serialize, type_hash
 from swarm.scenario import Scenario
 from tests.swarm_run import SwarmRun
 
@@ -201,3 +203,63 @@ def test_credentials_publish_only_their_own_keys(pki, procs, tmp_path, run_id):
     assert b"not a control" in controls  # the dashboard may talk to the supervisor
     for key in ("phase", "t_first_closure", "rmse", "mode_regressions", "sim_time"):
         assert data[key] == pytest.approx(alone[key]), key
+
+
+def test_ros2_topics_under_the_acl(pki, procs, tmp_path, run_id):
+    """SCARAB HALs on the world's ROS 2 face with every credential in force: the robots run,
+    and one robot's credential cannot drive another robot (its cmd_vel reaches nobody)."""
+    port = free_port()
+    endpoint = f"tls/127.0.0.1:{port}"
+    procs.start(
+        "router", "router", "--listen", endpoint, env={security.ENV: str(pki / "router.toml")}
+    )
+    time.sleep(0.5)
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_text('object = "torus"\nrobots = 2\nclock = "realtime"\nseed = 1\n')
+    common = ["--connect", endpoint, "--run", run_id, "--scenario", str(scenario)]
+    procs.start("world", "world", *common, "--ros2", env={security.ENV: str(pki / "world.toml")})
+    for key in ("r00", "r01"):
+        procs.start(
+            f"agent-{key}",
+            "agent",
+            *common,
+            "--key",
+            key,
+            "--hal",
+            "scarab",
+            env={security.ENV: str(pki / f"{key}.toml")},
+        )
+    monitor = session_as(pki, endpoint, "monitor")
+    attacker = session_as(pki, endpoint, "r01")
+    twists: dict[str, list[tuple[float, float]]] = {"r00": [], "r01": []}
+    states: set[str] = set()
+
+    def on_twist(sample):
+        msg = deserialize(sample.payload.to_bytes(), ri.TWIST)
+        twists[str(sample.key_expr).split("/")[1]].append((msg.linear.x, msg.angular.z))
+
+    subs = [
+        monitor.declare_subscriber("0/*/cmd_vel/**", on_twist),
+        monitor.declare_subscriber(
+            bus.Keys(run_id).all_states, lambda s: states.add(bus.Keys.robot_of(str(s.key_expr)))
+        ),
+    ]
+    try:
+        deadline = time.monotonic() + 30
+        while states != {"r00", "r01"} and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert states == {"r00", "r01"}  # frames in, states out: both HALs work under the ACL
+        key = f"0/r00/cmd_vel/geometry_msgs::msg::dds_::Twist_/{type_hash(ri.TWIST)}"
+        own = key.replace("/r00/", "/r01/")
+        for _ in range(10):
+            attacker.put(key, serialize(ri.twist_msg(0.2424, 0.0), ri.TWIST))
+            attacker.put(own, serialize(ri.twist_msg(0.1313, 0.0), ri.TWIST))
+            time.sleep(0.05)
+        time.sleep(0.5)
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        bus.close_quietly(attacker)
+        bus.close_quietly(monitor)
+    assert twists["r00"] and all(v != pytest.approx(0.2424) for v, _ in twists["r00"])
+    assert any(v == pytest.approx(0.1313) for v, _ in twists["r01"])  # its own key: allowed
