@@ -40,6 +40,7 @@ TESTS = [
         "forged task and state (ACL)",
         "tests/test_security.py::test_credentials_publish_only_their_own_keys",
     ),
+    ("ROS 2 topics under the ACL", "tests/test_security.py::test_ros2_topics_under_the_acl"),
     (
         "a host's link cut (3 hosts)",
         "tests/test_multihost.py::test_three_hosts_cage_and_a_cut_host_stops_safely",
