@@ -103,7 +103,13 @@ def _world(args: argparse.Namespace) -> int:
             sc.clock,
             sc.seed,
         )
-        server.run(stop)
+        try:
+            server.run(stop)
+        finally:
+            if args.latency_report:
+                from swarm.world_server import latency_report
+
+                Path(args.latency_report).write_text(json.dumps(latency_report(server)))
     return 0
 
 
@@ -351,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
         const="",
         metavar="CONFIG",
         help="serve the robots as the SCARAB's ROS 2 topics (realtime; optional TOML config)",
+    )
+    p.add_argument(
+        "--latency-report", help="at exit, write control latency and delivery (JSON) here"
     )
     p.add_argument(
         "--no-truth",

@@ -105,6 +105,12 @@ class WorldServer:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._last_scan_time = -1e9
         self._frames: dict[str, bytes] = {}  # this tick's encoded frames, by robot
+        # Realtime control latency: a frame's send time by tick, and sample → command times.
+        self._sent_at: dict[int, float] = {}
+        self.latencies: list[float] = []
+        self.frames_sent = 0
+        self.latency_warmup = 3.0  # s after the first frame before latencies count
+        self._first_frame: float | None = None
         # With a ROS 2 config the robots' sensors and motors are ROS 2 topics (world_ros2.py).
         self.ros2 = ros2
         # Off: the world plays the lab only (robots and motion capture, over ROS 2), and the
@@ -133,7 +139,11 @@ class WorldServer:
             if prev is not None and cmd.seq <= prev.cmd.seq:
                 self.cmd_inbox.reject(key_expr, "stale", f"seq {cmd.seq} <= {prev.cmd.seq}")
                 return
-            self.latest[robot] = _Latest(cmd, time.monotonic())
+            now = time.monotonic()
+            self.latest[robot] = _Latest(cmd, now)
+            sent = self._sent_at.get(cmd.tick)
+            if sent is not None and len(self.latencies) < 1_000_000:
+                self.latencies.append(now - sent)
             if self.clock == "lockstep" and cmd.tick == self.world.tick:
                 self.answered.add(robot)
                 self._cond.notify_all()
@@ -290,6 +300,13 @@ class WorldServer:
             task_seq=self.task_seq if lockstep and self.supervised else 0,
         )
         self._frames = {robot: encode(frame) for robot, frame in frames.items()}
+        with self._cond:
+            now = time.monotonic()
+            self._first_frame = self._first_frame or now
+            self._sent_at.pop(w.tick - 200, None)
+            if now - self._first_frame >= self.latency_warmup:
+                self._sent_at[w.tick] = now
+                self.frames_sent += len(self._frames)
         for robot, payload in self._frames.items():
             self._publisher(robot).put(payload)
 
@@ -448,6 +465,19 @@ class WorldServer:
                     self.world.set_command(robot, v, w)
                 answered_last = set(self.answered)
                 self.world.step()
+
+
+def latency_report(server: WorldServer) -> dict[str, float | int | None]:
+    """Tracker sample (frame sent) → the robot's command for it at the world: p50/p99 (ms),
+    and delivery (commands matched to a frame / frames sent). Applied at the next step."""
+    lat = np.array(server.latencies) * 1e3
+    return {
+        "frames": server.frames_sent,
+        "commands": len(lat),
+        "delivery": len(lat) / server.frames_sent if server.frames_sent else None,
+        "p50_ms": float(np.percentile(lat, 50)) if len(lat) else None,
+        "p99_ms": float(np.percentile(lat, 99)) if len(lat) else None,
+    }
 
 
 def world_info(shape: ObjectShape, robot_radius: float, clock: str, seed: int) -> WorldInfo:

@@ -11,6 +11,7 @@ import pytest
 from swarm import bus
 from swarm.hal.simulated import SimulatedHAL
 from swarm.messages import Pose2D, WorldCommand, WorldTruth, encode
+from swarm.world_server import DEPARTED_GRACE_S
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(90)]
 
@@ -264,7 +265,9 @@ def test_robots_are_added_and_removed_while_running(procs, router, session, run_
     finally:
         hal.close()
     time.sleep(0.4)
-    assert latest_truth(session, keys).robots == []  # the token went, so did the body
+    assert [r.key for r in latest_truth(session, keys).robots] == ["first"]  # the grace period
+    time.sleep(DEPARTED_GRACE_S)
+    assert latest_truth(session, keys).robots == []  # the token stayed gone, so did the body
 
 
 def test_world_waits_for_a_router_that_is_not_there_yet(procs, run_id):

@@ -1,0 +1,146 @@
+"""The raw-Zenoh floor: what the bus alone gives N processes on this machine.
+
+N client processes behind one router each publish an ~80-byte state at `rate` Hz and subscribe
+to everyone's (all-to-all, as agents do). Each sample carries its send time (CLOCK_MONOTONIC,
+shared by the machine's processes); every process reports the latencies and counts it saw.
+
+    python -m benchmarks.floor 20 --rate 20 --seconds 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import struct
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from swarm import bus
+from swarm.launcher import ProcessGroup, free_port
+
+PAYLOAD = 80
+
+
+def peer(endpoint: str, run: str, index: int, rate: float, seconds: float, out: str) -> int:
+    """One publisher/subscriber; writes {"latencies": [...], "sent": n, "received": n} to out."""
+    session = zenoh.open(bus.client_config(endpoint))
+    latencies: list[float] = []
+    lock = threading.Lock()
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        now = time.monotonic_ns()
+        sender, sent = struct.unpack_from("<iq", sample.payload.to_bytes())
+        if sender != index:
+            with lock:
+                latencies.append((now - sent) / 1e6)
+
+    sub = session.declare_subscriber(f"floor/{run}/state/*", on_sample)
+    pub = session.declare_publisher(f"floor/{run}/state/{index}", express=True)
+    time.sleep(1.0)  # everyone subscribed
+    period, sent = 1.0 / rate, 0
+    start = time.monotonic()
+    with lock:
+        latencies.clear()
+    while time.monotonic() - start < seconds:
+        pub.put(struct.pack("<iq", index, time.monotonic_ns()).ljust(PAYLOAD, b"\0"))
+        sent += 1
+        time.sleep(max(0.0, start + sent * period - time.monotonic()))
+    time.sleep(0.5)  # the last samples in flight
+    with lock:
+        result = {"latencies": latencies, "sent": sent}
+    Path(out).write_text(json.dumps(result))
+    sub.undeclare()
+    pub.undeclare()
+    bus.close_quietly(session)
+    return 0
+
+
+def measure(n: int, rate: float = 20.0, seconds: float = 5.0) -> dict[str, Any]:
+    """Latency p50/p99 (ms), delivery (received / expected) and CPU per process (cores)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    run = f"floor{n}"
+    with tempfile.TemporaryDirectory() as folder:
+        group = ProcessGroup(Path(folder))
+        group.start("router", ["router", "--listen", endpoint, "--log-level", "WARNING"])
+        time.sleep(0.3)
+        outs = [str(Path(folder) / f"peer{i}.json") for i in range(n)]
+        procs = [
+            group.start(
+                f"peer{i}",
+                ["peer", endpoint, run, str(i), str(rate), str(seconds), outs[i]],
+                module="benchmarks.floor",
+            )
+            for i in range(n)
+        ]
+        cpu = cpu_cores([p.pid for p in procs], seconds=seconds, delay=1.5)
+        for p in procs:
+            p.wait(seconds + 30)
+        group.stop()
+        results = [json.loads(Path(o).read_text()) for o in outs if Path(o).exists()]
+    latencies = np.array([x for r in results for x in r["latencies"]])
+    sent = sum(r["sent"] for r in results)
+    expected = sent * (n - 1)
+    return {
+        "n": n,
+        "p50_ms": float(np.percentile(latencies, 50)) if len(latencies) else None,
+        "p99_ms": float(np.percentile(latencies, 99)) if len(latencies) else None,
+        "delivery": len(latencies) / expected if expected else None,
+        "cpu_per_process": cpu,
+    }
+
+
+def cpu_cores(pids: list[int], seconds: float, delay: float = 0.0) -> float | None:
+    """Mean CPU (in cores) per process of `pids` over `seconds`, from /proc (Linux)."""
+
+    def ticks() -> int:
+        total = 0
+        for pid in pids:
+            try:
+                fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            total += int(fields[11]) + int(fields[12])  # utime + stime
+        return total
+
+    time.sleep(delay)
+    t0, c0 = time.monotonic(), ticks()
+    time.sleep(max(0.5, seconds - delay - 0.5))
+    t1, c1 = time.monotonic(), ticks()
+    hz = 100  # USER_HZ
+    return (c1 - c0) / hz / (t1 - t0) / max(1, len(pids))
+
+
+def rss_mb(pids: list[int]) -> float | None:
+    """Mean resident memory per process (MB)."""
+    sizes = []
+    for pid in pids:
+        try:
+            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    sizes.append(int(line.split()[1]) / 1024)
+        except OSError:
+            continue
+    return sum(sizes) / len(sizes) if sizes else None
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "peer":
+        a = sys.argv[2:]
+        sys.exit(peer(a[0], a[1], int(a[2]), float(a[3]), float(a[4]), a[5]))
+    parser = argparse.ArgumentParser()
+    parser.add_argument("n", type=int)
+    parser.add_argument("--rate", type=float, default=20.0)
+    parser.add_argument("--seconds", type=float, default=5.0)
+    args = parser.parse_args()
+    print(json.dumps(measure(args.n, args.rate, args.seconds), indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,205 @@
+"""The benchmark suite: the project's figures beside the raw-Zenoh floor, measured in one run.
+
+    python -m benchmarks.suite            # the full table (several minutes)
+    python -m benchmarks.suite --quick    # small sizes, short windows (the test suite's smoke run)
+
+Prints Markdown tables and writes them as JSON (`--json`, default benchmarks/last.json). Ratios
+to the floor are the headline: absolute times vary with what else this machine is doing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from benchmarks.controller import time_step
+from benchmarks.floor import cpu_cores, rss_mb
+from benchmarks.floor import measure as floor
+from benchmarks.world import lockstep_rate, per_step_costs
+from swarm.inprocess import run_inprocess
+from swarm.launcher import ProcessGroup, free_port
+from swarm.scenario import Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+DT = 0.05
+
+
+def realtime(n: int, seconds: float) -> dict[str, Any]:
+    """N agent processes, the world (realtime) and the supervisor: the world's tracker-sample →
+    command latency and delivery, and CPU and memory per agent."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    run = f"rt{n}"
+    with tempfile.TemporaryDirectory() as folder:
+        group = ProcessGroup(Path(folder))
+        report = Path(folder) / "latency.json"
+        quiet = ["--log-level", "WARNING"]
+        common = ["--connect", endpoint, "--run", run, "--robots", str(n), *quiet]
+        group.start("router", ["router", "--listen", endpoint, *quiet])
+        time.sleep(0.3)
+        world = group.start(
+            "world", ["world", *common, "--clock", "realtime", "--latency-report", str(report)]
+        )
+        group.start("supervisor", ["supervisor", *common, "--clock", "realtime"])
+        agents = [
+            group.start(f"agent{i}", ["agent", *common, "--key", f"r{i:03d}"]) for i in range(n)
+        ]
+        cpu = cpu_cores([p.pid for p in agents], seconds=seconds + 3.0, delay=3.0)
+        rss = rss_mb([p.pid for p in agents])
+        world_cpu = cpu_cores([world.pid], seconds=1.0)
+        group.stop(["world"])
+        group.stop()
+        data = json.loads(report.read_text()) if report.exists() else {}
+    return {"n": n, **data, "cpu_per_agent": cpu, "rss_mb_per_agent": rss, "world_cpu": world_cpu}
+
+
+def lockstep_project(n: int, duration: float) -> float:
+    """Simulated seconds per wall second of a lockstep `swarm up` with n agents."""
+    with tempfile.TemporaryDirectory() as folder:
+        report = Path(folder) / "report.json"
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "swarm",
+                "up",
+                "--robots",
+                str(n),
+                "--clock",
+                "lockstep",
+                "--duration",
+                str(duration),
+                "--no-dashboard",
+                "--runs-dir",
+                folder,
+                "--report",
+                str(report),
+                "--log-level",
+                "WARNING",
+            ],
+            capture_output=True,
+            timeout=duration * 10 + 120,
+        )
+        data = json.loads(report.read_text())
+    return data["sim_time"] / data["wall_time"]
+
+
+def inprocess(n: int, duration: float) -> float:
+    start = time.perf_counter()
+    results, _ = run_inprocess(Scenario(robots=n, duration=duration), scans=False)
+    return results["sim_time"] / (time.perf_counter() - start)
+
+
+def table2_wall() -> dict[str, Any] | None:
+    """The last full Table II batch's wall time, as recorded by `swarm experiment table2`."""
+    path = ROOT / "docs/results/table2/batches.jsonl"
+    if not path.exists():
+        return None
+    last = json.loads(path.read_text().splitlines()[-1])
+    return {"trials": last["ran"], "wall_min": last["wall_time"] / 60, "machine": last["machine"]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--json", default=str(ROOT / "benchmarks/last.json"))
+    args = parser.parse_args()
+    q = args.quick
+    out: dict[str, Any] = {
+        "machine": {
+            "host": platform.node(),
+            "python": platform.python_version(),
+            "cpus": len(os.sched_getaffinity(0)),
+        },
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+    }
+
+    print("## Controller step per robot (µs)\n\n| neighbours | step |\n|---:|---:|")
+    out["controller"] = []
+    for m in (0, 20) if q else (0, 5, 10, 20, 50):
+        t = time_step(m, repeats=3 if q else 7, inner=50 if q else 400) * 1e6
+        out["controller"].append({"neighbours": m, "us": t})
+        print(f"| {m} | {t:.1f} |")
+
+    print(
+        "\n## World step (ms)\n\n| robots | physics | tracker, all | laser, all |"
+        "\n|---:|---:|---:|---:|"
+    )
+    out["world"] = []
+    for n in (4, 20) if q else (4, 20, 50, 100):
+        physics, tracker, laser = per_step_costs(n, 20 if q else 100)
+        out["world"].append(
+            {
+                "n": n,
+                "physics_ms": physics * 1e3,
+                "tracker_ms": tracker * 1e3,
+                "laser_ms": laser * 1e3,
+            }
+        )
+        print(f"| {n} | {physics * 1e3:.2f} | {tracker * 1e3:.2f} | {laser * 1e3:.2f} |")
+
+    print("\n## Realtime control at 20 Hz: the project vs the raw-Zenoh floor\n")
+    print(
+        "| robots | floor p50 / p99 (ms) | floor delivery | project p50 / p99 (ms) | "
+        "project delivery | p99 ratio | CPU per agent | RSS per agent (MB) |"
+    )
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    out["realtime"] = []
+    for n in (2,) if q else (4, 20, 40):
+        seconds = 3.0 if q else 8.0
+        f, p = floor(n, 20.0, seconds), realtime(n, seconds)
+        ratio = (p["p99_ms"] / f["p99_ms"]) if p.get("p99_ms") and f.get("p99_ms") else None
+        out["realtime"].append({"n": n, "floor": f, "project": p, "p99_ratio": ratio})
+        print(
+            f"| {n} | {f['p50_ms']:.1f} / {f['p99_ms']:.1f} | {f['delivery']:.3f} | "
+            f"{_ms(p.get('p50_ms'))} / {_ms(p.get('p99_ms'))} | {_f(p.get('delivery'))} | "
+            f"{_f(ratio, '×')} | {_f(p.get('cpu_per_agent'))} | {_f(p.get('rss_mb_per_agent'))} |"
+        )
+
+    print("\n## Lockstep and in-process (× real time, dt = 0.05 s)\n")
+    print(
+        "| robots | floor: HAL responders | project: lockstep agents | ratio | in-process runner |"
+    )
+    print("|---:|---:|---:|---:|---:|")
+    out["lockstep"] = []
+    for n in (2,) if q else (4, 20):
+        floor_x = lockstep_rate(n, 2.0 if q else 5.0) * DT
+        project_x = lockstep_project(n, 5.0 if q else 30.0)
+        inproc_x = inprocess(n, 5.0 if q else 60.0)
+        out["lockstep"].append(
+            {"n": n, "floor_x": floor_x, "project_x": project_x, "inprocess_x": inproc_x}
+        )
+        print(
+            f"| {n} | {floor_x:.1f}× | {project_x:.1f}× | {project_x / floor_x:.2f} | "
+            f"{inproc_x:.1f}× |"
+        )
+
+    t2 = table2_wall()
+    out["table2"] = t2
+    if t2:
+        print(
+            f"\n## Table II batch\n\n{t2['trials']} trials in {t2['wall_min']:.1f} min "
+            f"(recorded by `swarm experiment table2` on {t2['machine']['date']}, "
+            f"commit {t2['machine']['commit']})"
+        )
+    Path(args.json).write_text(json.dumps(out, indent=2))
+    print(f"\nwritten: {args.json}")
+
+
+def _f(x: float | None, unit: str = "") -> str:
+    return "-" if x is None else f"{x:.2f}{unit}"
+
+
+def _ms(x: float | None) -> str:
+    return "-" if x is None else f"{x:.1f}"
+
+
+if __name__ == "__main__":
+    main()
