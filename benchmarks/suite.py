@@ -13,8 +13,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -23,7 +21,7 @@ from typing import Any
 from benchmarks.controller import time_step
 from benchmarks.floor import cpu_cores, rss_mb
 from benchmarks.floor import measure as floor
-from benchmarks.world import lockstep_rate, per_step_costs
+from benchmarks.world import lockstep_rate, per_step_costs, tick_rate
 from swarm.inprocess import run_inprocess
 from swarm.launcher import ProcessGroup, free_port
 from swarm.scenario import Scenario
@@ -60,35 +58,38 @@ def realtime(n: int, seconds: float) -> dict[str, Any]:
     return {"n": n, **data, "cpu_per_agent": cpu, "rss_mb_per_agent": rss, "world_cpu": world_cpu}
 
 
-def lockstep_project(n: int, duration: float) -> float:
-    """Simulated seconds per wall second of a lockstep `swarm up` with n agents."""
+def lockstep_project(n: int, seconds: float) -> float:
+    """Lockstep ticks per second of a `swarm up` with n agents (and the supervisor's acks), in
+    a window after start-up, as `lockstep_rate` measures the floor."""
+    port = free_port()
+    run = f"ls{n}"
     with tempfile.TemporaryDirectory() as folder:
-        report = Path(folder) / "report.json"
-        subprocess.run(
+        group = ProcessGroup(Path(folder))
+        group.start(
+            "up",
             [
-                sys.executable,
-                "-m",
-                "swarm",
                 "up",
                 "--robots",
                 str(n),
                 "--clock",
                 "lockstep",
                 "--duration",
-                str(duration),
+                "3600",
                 "--no-dashboard",
+                "--port",
+                str(port),
+                "--run",
+                run,
                 "--runs-dir",
                 folder,
-                "--report",
-                str(report),
                 "--log-level",
                 "WARNING",
             ],
-            capture_output=True,
-            timeout=duration * 10 + 120,
         )
-        data = json.loads(report.read_text())
-    return data["sim_time"] / data["wall_time"]
+        try:
+            return tick_rate(f"tcp/127.0.0.1:{port}", run, seconds)
+        finally:
+            group.stop()
 
 
 def inprocess(n: int, duration: float) -> float:
@@ -171,7 +172,7 @@ def main() -> None:
     out["lockstep"] = []
     for n in (2,) if q else (4, 20):
         floor_x = lockstep_rate(n, 2.0 if q else 5.0) * DT
-        project_x = lockstep_project(n, 5.0 if q else 30.0)
+        project_x = lockstep_project(n, 2.0 if q else 10.0) * DT
         inproc_x = inprocess(n, 5.0 if q else 60.0)
         out["lockstep"].append(
             {"n": n, "floor_x": floor_x, "project_x": project_x, "inprocess_x": inproc_x}

@@ -94,27 +94,34 @@ def lockstep_rate(n: int, seconds: float) -> float:
             group.start(
                 f"hal-{i}", ["responder", endpoint, run, f"r{i:03d}"], module="benchmarks.world"
             )
-        session = zenoh.open(bus.client_config(endpoint))
-        dec = msgspec.msgpack.Decoder(WorldTruth)
-        ticks: list[tuple[float, int]] = []
-        sub = session.declare_subscriber(
-            bus.Keys(run).truth,
-            lambda s: ticks.append((time.monotonic(), dec.decode(s.payload.to_bytes()).tick)),
-        )
         try:
-            deadline = time.monotonic() + 30
-            while (not ticks or ticks[-1][1] < 20) and time.monotonic() < deadline:
-                time.sleep(0.05)
-            start = len(ticks)
-            time.sleep(seconds)
-            window = ticks[start:]
-            if len(window) < 2:
-                return 0.0
-            return (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
+            return tick_rate(endpoint, run, seconds)
         finally:
-            sub.undeclare()
-            bus.close_quietly(session)
             group.stop()
+
+
+def tick_rate(endpoint: str, run: str, seconds: float) -> float:
+    """The world's ticks per second over `seconds`, once it has passed tick 20."""
+    session = zenoh.open(bus.client_config(endpoint))
+    dec = msgspec.msgpack.Decoder(WorldTruth)
+    ticks: list[tuple[float, int]] = []
+    sub = session.declare_subscriber(
+        bus.Keys(run).truth,
+        lambda s: ticks.append((time.monotonic(), dec.decode(s.payload.to_bytes()).tick)),
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while (not ticks or ticks[-1][1] < 20) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        start = len(ticks)
+        time.sleep(seconds)
+        window = ticks[start:]
+        if len(window) < 2:
+            return 0.0
+        return (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
+    finally:
+        sub.undeclare()
+        bus.close_quietly(session)
 
 
 def main() -> None:

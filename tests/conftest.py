@@ -7,6 +7,7 @@ import zenoh
 from swarm import bus
 from swarm.launcher import free_port
 from tests.procs import Procs
+from tests.swarm_run import SwarmRun
 
 
 @pytest.fixture
@@ -34,3 +35,18 @@ def session(router):
 @pytest.fixture
 def run_id():
     return "t" + uuid.uuid4().hex[:8]
+
+
+@pytest.fixture
+def swarm(procs, router, run_id, tmp_path):
+    """make(suffix, **scenario) → a SwarmRun on the test's router; closed after the test."""
+    runs = []
+
+    def make(suffix="", **scenario):
+        run = SwarmRun(procs, router, run_id + suffix, tmp_path, **scenario)
+        runs.append(run)
+        return run
+
+    yield make
+    for run in runs:
+        run.close()

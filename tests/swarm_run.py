@@ -138,6 +138,17 @@ class SwarmRun:
             time.sleep(0.05)
         raise AssertionError(f"timed out waiting for {what}; last status {self.latest_status()}")
 
+    def wait_all_in(self, mode: str, robots: int, timeout: float) -> TaskStatus:
+        """Until the supervisor counts `robots` robots in `mode` (e.g. "TRANSPORT")."""
+        self.wait_for(
+            lambda: (s := self.latest_status()) is not None and s.modes.get(mode, 0) == robots,
+            timeout,
+            f"{robots} robots in {mode}",
+        )
+        status = self.latest_status()
+        assert status is not None
+        return status
+
     def wait_phase(self, phases: set[str], timeout: float) -> TaskStatus:
         self.wait_for(
             lambda: (s := self.latest_status()) is not None and s.phase in phases,

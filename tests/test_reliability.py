@@ -19,37 +19,15 @@ from swarm.ros2 import deserialize
 from swarm.scenario import Scenario
 from tests.conftest import free_port
 from tests.fuzzer import Fuzzer
-from tests.swarm_run import SwarmRun
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(400)]
 
 V_MAX, W_MAX = 0.3, 2.9
-
-
-@pytest.fixture
-def swarm(procs, router, run_id, tmp_path):
-    runs = []
-
-    def make(suffix="", **scenario):
-        run = SwarmRun(procs, router, run_id + suffix, tmp_path, **scenario)
-        runs.append(run)
-        return run
-
-    yield make
-    for run in runs:
-        run.close()
+TORUS_TO_GOAL = {"object": "torus", "trajectory": "waypoint", "goal": [1.0, 0.6], "seed": 1}
 
 
 def test_fuzzing_every_key_changes_nothing(swarm, procs, router):
-    scenario = dict(
-        object="torus",
-        robots=4,
-        clock="lockstep",
-        seed=1,
-        duration=300.0,
-        trajectory="waypoint",
-        goal=[1.0, 0.6],
-    )
+    scenario = dict(**TORUS_TO_GOAL, robots=4, clock="lockstep", duration=300.0)
     expected, _ = run_inprocess(Scenario(**{**scenario, "goal": (1.0, 0.6)}))
     run = swarm(**scenario)
     session = zenoh.open(bus.client_config(router))
@@ -143,11 +121,7 @@ def test_killed_robots_are_survived(swarm):
         duration=300.0,
     )
     run.start(6)
-    run.wait_for(
-        lambda: (s := run.latest_status()) and s.modes.get("TRANSPORT", 0) == 6,
-        200,
-        "every robot in TRANSPORT",
-    )
+    run.wait_all_in("TRANSPORT", 6, 200)
     killed_at = run.latest_status().stamp
     run.kill_agent("r01")
     run.kill_agent("r04")
@@ -162,15 +136,7 @@ def test_realtime_faults_hung_robot_router_restart_and_dashboard(swarm, procs, r
     """Realtime, six robots: the dashboard is killed (nobody notices), a robot hangs (SIGSTOP:
     its token stays until the lease runs out) and the router is killed and restarted. The task
     still succeeds."""
-    run = swarm(
-        object="torus",
-        robots=6,
-        clock="realtime",
-        seed=1,
-        duration=400.0,
-        trajectory="waypoint",
-        goal=[1.0, 0.6],
-    )
+    run = swarm(**TORUS_TO_GOAL, robots=6, clock="realtime", duration=400.0)
     run.start(6)
     dashboard = procs.start(
         "dashboard",
@@ -182,11 +148,7 @@ def test_realtime_faults_hung_robot_router_restart_and_dashboard(swarm, procs, r
         "--port",
         str(free_port()),
     )
-    run.wait_for(
-        lambda: (s := run.latest_status()) and s.modes.get("TRANSPORT", 0) == 6,
-        200,
-        "every robot in TRANSPORT",
-    )
+    run.wait_all_in("TRANSPORT", 6, 200)
     dashboard.send_signal(signal.SIGKILL)
     dashboard.wait()
 
@@ -299,21 +261,9 @@ def test_two_runs_on_one_router_never_meet(swarm):
 
 
 def test_a_robot_added_mid_task_joins_the_cage(swarm):
-    run = swarm(
-        object="torus",
-        robots=6,
-        clock="lockstep",
-        seed=1,
-        duration=300.0,
-        trajectory="waypoint",
-        goal=[1.0, 0.6],
-    )
+    run = swarm(**TORUS_TO_GOAL, robots=6, clock="lockstep", duration=300.0)
     run.start(6)
-    run.wait_for(
-        lambda: (s := run.latest_status()) and s.modes.get("TRANSPORT", 0) == 6,
-        200,
-        "every robot in TRANSPORT",
-    )
+    run.wait_all_in("TRANSPORT", 6, 200)
     joined_at = run.latest_status().stamp
     run.start_agent("r06")
     data = run.wait_report(280)

@@ -11,25 +11,10 @@ import pytest
 
 from swarm.behaviors import Mode
 from swarm.messages import Trajectory
-from tests.swarm_run import SwarmRun
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]
 
 LOCKSTEP = {"clock": "lockstep", "seed": 1, "duration": 300.0}
-
-
-@pytest.fixture
-def swarm(procs, router, run_id, tmp_path):
-    runs = []
-
-    def make(suffix="", **scenario):
-        run = SwarmRun(procs, router, run_id + suffix, tmp_path, **scenario)
-        runs.append(run)
-        return run
-
-    yield make
-    for run in runs:
-        run.close()
 
 
 def test_swarm_up_four_robots_carry_the_torus_to_a_waypoint(tmp_path):
