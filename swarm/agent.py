@@ -102,6 +102,8 @@ class AgentCore:
         if robot == self.key:
             return "own state"
         prev = self.heard.get(robot)
+        if prev is not None and state.seq == prev.state.seq and state == prev.state:
+            return None  # the same message by a second subscription (neighbour cells)
         if prev is not None and state.seq <= prev.state.seq:
             return f"seq {state.seq} <= {prev.state.seq}"
         self.heard[robot] = _Heard(state, received, prev.state if prev else None)
@@ -206,8 +208,15 @@ class Agent:
         keys: bus.Keys,
         hal: RobotHAL,
         params: ControllerParams | None = None,
+        state_cells: float = 0.0,
     ) -> None:
         self.session, self.keys, self.hal = session, keys, hal
+        # Neighbour discovery by cells (Scenario.state_cells): subscribe to the cells within two
+        # of one's own, so that a robot within one cell size is heard before and after either
+        # robot changes cell (lockstep needs its previous-tick state).
+        self.state_cells = state_cells
+        self._cell: tuple[int, int] | None = None
+        self._cell_subs: list[zenoh.Subscriber] = []
         self.key = hal.key
         self.core = AgentCore(hal.key, params)
         self.params = self.core.params
@@ -215,8 +224,13 @@ class Agent:
         self.task_inbox = bus.Inbox(Task, f"agent {self.key}")
         self._cond = threading.Condition()
         self._state_pub: zenoh.Publisher | None = None  # declared at the first frame
+        # With cells, everyone's states are heard until the cell subscriptions have been in place
+        # for a full period (the first states go out before anyone knows its cell).
+        self._all_states: zenoh.Subscriber | None = session.declare_subscriber(
+            keys.all_states, self._on_state
+        )
+        self._steps = 0
         self._entities = [
-            session.declare_subscriber(keys.all_states, self._on_state),
             session.declare_subscriber(keys.task, self._on_task),
             session.liveliness().declare_subscriber(keys.all_alive, self._on_alive),
             # Robots keep the task in force: a late robot or a restarted supervisor can ask them.
@@ -307,11 +321,43 @@ class Agent:
                 self._await_lockstep_inputs(frame)
             task, cage = self.core.task_for(frame.task_seq if frame.lockstep else 0)
             state, command = self.core.step(frame, task, cage)
-        self._publisher(frame.lockstep).put(encode(state))
+        if self.state_cells:
+            self._publish_by_cell(state, frame.lockstep)
+        else:
+            self._publisher(frame.lockstep).put(encode(state))
         if command is None:
             self.hal.stop()
         else:
             self.hal.set_velocity(*command)
+
+    def _publish_by_cell(self, state: RobotState, lockstep: bool) -> None:
+        self._steps += 1
+        if self._steps > 2 and self._all_states is not None:
+            self._all_states.undeclare()
+            self._all_states = None
+        cell = bus.Keys.cell_of(state.x, state.y, self.state_cells)
+        if cell != self._cell:
+            # New subscriptions first, old ones after: a gap would lose a neighbour's state, and
+            # lockstep would then silently use an older one (duplicates are dropped in `hear`).
+            old = self._cell_subs
+            self._cell_subs = [
+                self.session.declare_subscriber(
+                    self.keys.states_in_cell((cell[0] + i, cell[1] + j)), self._on_state
+                )
+                for i in range(-2, 3)
+                for j in range(-2, 3)
+            ]
+            for sub in old:
+                sub.undeclare()
+            self._cell = cell
+        self.session.put(
+            self.keys.state_in_cell(self.key, cell),
+            encode(state),
+            congestion_control=zenoh.CongestionControl.BLOCK
+            if lockstep
+            else zenoh.CongestionControl.DROP,
+            express=True,
+        )
 
     def _publisher(self, lockstep: bool) -> zenoh.Publisher:
         """The state publisher. Lockstep needs every state (BLOCK); in realtime the newest state
@@ -353,7 +399,8 @@ class Agent:
 
     def close(self) -> None:
         self.hal.close()
-        for entity in [*self._entities, *([self._state_pub] if self._state_pub else [])]:
+        extra = [e for e in (self._state_pub, self._all_states) if e is not None]
+        for entity in [*self._entities, *extra, *self._cell_subs]:
             try:
                 entity.undeclare()
             except Exception as exc:

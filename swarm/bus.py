@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import math
 import signal
 import threading
 import time
@@ -172,7 +173,19 @@ class Keys:
 
     @property
     def all_states(self) -> str:
-        return self.state("*")
+        """Every robot's state, whether published by cell or not."""
+        return f"{self.state('*')}/**"
+
+    @staticmethod
+    def cell_of(x: float, y: float, size: float) -> tuple[int, int]:
+        return math.floor(x / size), math.floor(y / size)
+
+    def state_in_cell(self, key: str, cell: tuple[int, int]) -> str:
+        """A robot's state key with its spatial cell, for neighbour discovery by cells."""
+        return f"{self.state(key)}/{cell[0]}/{cell[1]}"
+
+    def states_in_cell(self, cell: tuple[int, int]) -> str:
+        return f"{self.state('*')}/{cell[0]}/{cell[1]}"
 
     @property
     def all_alive(self) -> str:

@@ -146,7 +146,8 @@ def _agent(args: argparse.Namespace) -> int:
 
     key = args.key or uuid.uuid4().hex[:10]
     configure("agent", key, args.log_level)
-    params = (Scenario(**{}) if not args.scenario else _scenario(args)).params()
+    sc = Scenario(**{}) if not args.scenario else _scenario(args)
+    params = sc.params()
     with bus.role_session(args.connect, f"agent {key}") as (session, stop):
         if args.hal == "simulated":
             from swarm.hal.simulated import SimulatedHAL
@@ -156,7 +157,7 @@ def _agent(args: argparse.Namespace) -> int:
             from swarm.hal.scarab import ScarabHAL
 
             hal = ScarabHAL(session, bus.Keys(args.run), key, _scarab_config(args.hal_config))
-        agent = Agent(session, bus.Keys(args.run), hal, params)
+        agent = Agent(session, bus.Keys(args.run), hal, params, state_cells=sc.state_cells)
         try:
             agent.run(stop)
         finally:

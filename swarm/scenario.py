@@ -47,6 +47,9 @@ class Scenario:
     global_closure: bool = False
     reference_governor: bool = True  # supervisor holds c(t) while the object lags (see supervisor)
     goal_correction: bool = True  # supervisor nudges c at the end until the object is home
+    # Neighbour discovery by spatial cells of this size (m): an agent hears only the states in
+    # the cells around it, not all N. 0: everyone hears everyone (the default).
+    state_cells: float = 0.0
     controller: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -62,7 +65,12 @@ class Scenario:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"scenario: {name} must be > 0, got {value}")
-        ControllerParams.from_dict(self.controller)  # unknown or bad names fail here
+        params = ControllerParams.from_dict(self.controller)  # unknown or bad names fail here
+        if self.state_cells and not self.state_cells >= max(params.sensing_radius, 3.5):
+            raise ValueError(
+                "scenario: state_cells must be 0 or at least the sensing radius and the "
+                f"lockstep barrier's 3.5 m, got {self.state_cells}"
+            )
 
     def shape(self) -> ObjectShape:
         if self.object == "torus":

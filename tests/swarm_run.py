@@ -51,6 +51,7 @@ class SwarmRun:
         self.session = zenoh.open(bus.client_config(router))
         self.status: list[TaskStatus] = []
         self.states: list[tuple[str, RobotState]] = []
+        self.state_keys: set[str] = set()
         self.truth: list[WorldTruth] = []
         self.tasks: list[Task] = []
         self._lock = threading.Lock()
@@ -64,7 +65,10 @@ class SwarmRun:
             ),
             self.session.declare_subscriber(
                 self.keys.all_states,
-                lambda s: self._add(self.states, dec_state, s, bus.Keys.robot_of(str(s.key_expr))),
+                lambda s: (
+                    self.state_keys.add(str(s.key_expr)),
+                    self._add(self.states, dec_state, s, bus.Keys.robot_of(str(s.key_expr))),
+                ),
             ),
             self.session.declare_subscriber(
                 self.keys.truth, lambda s: self._add(self.truth, dec_truth, s)
