@@ -199,6 +199,12 @@ class AgentCore:
         )
 
 
+def _congestion(lockstep: bool) -> zenoh.CongestionControl:
+    """States: lockstep needs every one (BLOCK); in realtime the newest wins, and BLOCK would let
+    one unreachable host stall its router for everyone (DROP)."""
+    return zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
+
+
 class Agent:
     """The agent process: `AgentCore` fed from the bus and the HAL."""
 
@@ -353,22 +359,15 @@ class Agent:
         self.session.put(
             self.keys.state_in_cell(self.key, cell),
             encode(state),
-            congestion_control=zenoh.CongestionControl.BLOCK
-            if lockstep
-            else zenoh.CongestionControl.DROP,
+            congestion_control=_congestion(lockstep),
             express=True,
         )
 
     def _publisher(self, lockstep: bool) -> zenoh.Publisher:
-        """The state publisher. Lockstep needs every state (BLOCK); in realtime the newest state
-        wins, and BLOCK would let one unreachable host stall its router for everyone (DROP)."""
+        """The state publisher, declared at the first frame (which tells the clock)."""
         if self._state_pub is None:
             self._state_pub = self.session.declare_publisher(
-                self.keys.state(self.key),
-                congestion_control=zenoh.CongestionControl.BLOCK
-                if lockstep
-                else zenoh.CongestionControl.DROP,
-                express=True,
+                self.keys.state(self.key), congestion_control=_congestion(lockstep), express=True
             )
         return self._state_pub
 
