@@ -118,7 +118,7 @@ HOST_KEYS = {
     "ros2_config": str,
     "scenario": str,
     "dashboard_port": int,
-    "tracker_smoothing": float,
+    "tracker_smoothing": (int, float),
     "security": dict,
 }
 
@@ -156,8 +156,10 @@ def load_host_config(path: str | Path) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"{path}: unknown keys {unknown} (known: {sorted(HOST_KEYS)})")
     for key, value in data.items():
-        if not isinstance(value, HOST_KEYS[key]):
-            raise ValueError(f"{path}: {key} must be a {HOST_KEYS[key].__name__}, got {value!r}")
+        kind = HOST_KEYS[key]
+        if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+            name = "number" if isinstance(kind, tuple) else kind.__name__
+            raise ValueError(f"{path}: {key} must be a {name}, got {value!r}")
     for key in ("hal_config", "ros2_config", "scenario"):
         if key in data and not Path(data[key]).is_absolute():
             data[key] = str((path.parent / data[key]).resolve())

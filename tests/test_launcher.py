@@ -170,7 +170,7 @@ def test_each_process_gets_its_own_credential(tmp_path):
 
     path = tmp_path / "host.toml"
     path.write_text(
-        'robot_keys = ["r01", "r02"]\n'
+        'robot_keys = ["r01", "r02"]\ntracker_smoothing = 2\n'
         '[security]\nagents = "robot-{key}.toml"\nsupervisor = "/etc/swarm/supervisor.toml"\n'
     )
     args = argparse.Namespace(run="demo", no_dashboard=True, port=None)
@@ -178,6 +178,7 @@ def test_each_process_gets_its_own_credential(tmp_path):
     assert plan.env("agents", "r02") == {security.ENV: str(tmp_path / "robot-r02.toml")}
     assert plan.env("supervisor") == {security.ENV: "/etc/swarm/supervisor.toml"}
     assert plan.env("world") is None
+    assert plan.tracker_smoothing == 2.0  # a TOML integer is a number too
     path.write_text('[security]\nrobots = "x.toml"\n')
     with pytest.raises(ValueError, match="robots"):
         load_host_config(path)
