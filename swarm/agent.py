@@ -158,6 +158,7 @@ class AgentCore:
     def neighbours(self, frame: SensorFrame, q: np.ndarray) -> NeighbourStates:
         """Fresh neighbours' last states, in range, sorted by position (order-independent sums)."""
         oldest = frame.stamp - STALE_PERIODS * frame.dt - 1e-9
+        qx, qy = q.tolist()
         rows = []
         for robot, heard in list(self.heard.items()):
             s = heard.state
@@ -170,7 +171,7 @@ class AgentCore:
                 if s.stamp < oldest - 10.0:
                     del self.heard[robot]
                 continue
-            if math.hypot(s.x - q[0], s.y - q[1]) > self.params.sensing_radius:
+            if math.hypot(s.x - qx, s.y - qy) > self.params.sensing_radius:
                 continue
             rows.append((robot, s.x, s.y, s.mode, s.quorum))
         rows.sort(key=lambda r: (r[1], r[2], r[0]))

@@ -13,7 +13,7 @@ length unit, trap 3).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from enum import IntEnum
 from typing import Literal
@@ -385,6 +385,15 @@ def interaction_sum(
     return (sigma_plus(x2) / den2 - sigma_minus(x4) / den4).sum(axis=-1)
 
 
+def fields_at(points: Array, c: Array, r_cage: float, params: ControllerParams) -> Array:
+    """Eq 14's two fields at each of k points, shaped (2, k, 2): −∇φ (row 0) and −∇×ψ (row 1)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = np.empty((2, *points.shape))
+    out[0] = grad_navigation(points, c, r_cage, params.workspace_radius, params.beta0_rule)
+    out[1] = curl_stream(points, c)
+    return np.negative(out, out=out)
+
+
 def modulation(
     q_i: Array,
     q_nbrs: Array,
@@ -398,26 +407,37 @@ def modulation(
     neighbour [A3 literal] or at q_i, in SI.
     """
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
+    at = q_nbrs if params.pair_field_at == "neighbour" else np.broadcast_to(q_i, q_nbrs.shape)
+    return _modulation(q_i, q_nbrs, fields_at(at, c, r_cage, params), params)
+
+
+def _modulation(
+    q_i: Array, q_nbrs: Array, nbr_fields: Array, params: ControllerParams
+) -> tuple[float, float]:
+    """Eqs 10-13 given the neighbours' fields (2, m, 2)."""
     if len(q_nbrs) == 0:
         n_sum = t_sum = 0.0
     else:
-        at = q_nbrs if params.pair_field_at == "neighbour" else np.broadcast_to(q_i, q_nbrs.shape)
-        fields = np.empty((2, *q_nbrs.shape))
-        fields[0] = grad_navigation(at, c, r_cage, params.workspace_radius, params.beta0_rule)
-        fields[1] = curl_stream(at, c)
-        np.negative(fields, out=fields)  # −∇φ_j and −∇×ψ_j
         unit = params.length_unit
         sums = interaction_sum(
             q_i / unit,
             q_nbrs / unit,
-            fields,
+            nbr_fields,
             2 * params.element_radius / unit,
             params.contact_margin / unit,
         )
-        n_sum, t_sum = float(sums[0]), float(sums[1])
-    f = float(sigma_plus(n_sum))  # eq 10
-    g = float(1.0 - sigma_minus(t_sum))  # eq 11
+        n_sum, t_sum = sums.tolist()
+    f = _expit(n_sum - 1.0)  # eq 10: σ⁺(N_i)
+    g = 1.0 - _expit(1.0 - t_sum)  # eq 11: 1 − σ⁻(T_i)
     return f, g
+
+
+def _expit(x: float) -> float:
+    """scipy's expit for one float, bit for bit (1/(1 + e^−x)), without a ufunc call."""
+    try:
+        return 1.0 / (1.0 + math.exp(-x))
+    except OverflowError:
+        return 0.0
 
 
 def control_velocity(
@@ -433,10 +453,20 @@ def control_velocity(
     """Eq 14: u_i = −K_N ∇φ_i f(N_i) − K_T ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on)."""
     q_i = _finite_point(q_i, "q_i")
     c = _finite_point(c, "c")
-    f, g = modulation(q_i, q_nbrs, c, r_cage, params)
-    grad = grad_navigation(q_i, c, r_cage, params.workspace_radius, params.beta0_rule)
+    q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
+    m = len(q_nbrs)
+    # The fields at q_i and at every neighbour in one evaluation (elementwise, so each point's
+    # value is exactly what a separate evaluation gives).
+    if params.pair_field_at == "neighbour" and m:
+        both = fields_at(np.concatenate((q_i[None], q_nbrs)), c, r_cage, params)
+        nbr_fields = both[:, 1:]
+    else:
+        both = fields_at(q_i, c, r_cage, params)
+        nbr_fields = both[:, :1]  # [A3] "self": q_i's fields, broadcast over the neighbours
+    f, g = _modulation(q_i, q_nbrs, nbr_fields, params)
+    (nx, ny), (tx, ty) = both[:, 0].tolist()
     k_t = params.gain_orbit if orbit_gain is None else orbit_gain
-    u = -gain * grad * f - k_t * curl_stream(q_i, c) * g
+    u = np.array([gain * nx * f + k_t * tx * g, gain * ny * f + k_t * ty * g])
     if params.feedforward and c_dot is not None:
         u = u + _finite_point(c_dot, "c_dot")
     if params.contact_guard:
@@ -552,14 +582,26 @@ def quorum_neighbour_mask(
     "surface": |q_j − q_i| − (r_i + r_j) < D_min; "centre": |q_j − q_i| < D_min. A former member
     stays one while the test fails by less than `quorum_hysteresis`.
     """
-    q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
-    rel = q_nbrs - q_i
-    dist = np.sqrt((rel * rel).sum(axis=1))
+    rel = np.asarray(q_nbrs, dtype=float).reshape(-1, 2) - q_i
+    return _quorum_members(np.sqrt((rel * rel).sum(axis=1)), d_min, params, was_member)
+
+
+def _quorum_members(
+    dist: Array,
+    d_min: float,
+    params: ControllerParams,
+    was_member: NDArray[np.bool_] | Callable[[int], bool] | None,
+) -> NDArray[np.bool_]:
+    """The [A8] test on distances; `was_member` is a mask or a test by index (asked only where
+    hysteresis decides)."""
     gap = dist - 2 * params.element_radius if params.quorum_neighbour_test == "surface" else dist
-    threshold = np.full(len(q_nbrs), d_min)
-    if was_member is not None:
-        threshold = threshold + np.where(was_member, params.quorum_hysteresis, 0.0)
-    return gap < threshold
+    member = gap < d_min
+    if was_member is None or not params.quorum_hysteresis:
+        return member
+    undecided = ((gap < d_min + params.quorum_hysteresis) & ~member).nonzero()[0]
+    for k in undecided.tolist():
+        member[k] = was_member[k] if isinstance(was_member, np.ndarray) else was_member(k)
+    return member
 
 
 def adjacent_agents(
@@ -570,12 +612,17 @@ def adjacent_agents(
     [A10] "same_sign": argmax (q_k − q_i)ᵀn_i/|q_k − q_i| on both sides; "literal": the printed
     signs (+ ahead, − behind); "tangent": argmax ±(q_k − q_i)ᵀt_i/|q_k − q_i|.
     """
-    q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
-    if len(q_nbrs) == 0:
+    rel = np.asarray(q_nbrs, dtype=float).reshape(-1, 2) - q_i
+    return _adjacent(rel, np.sqrt((rel * rel).sum(axis=1)), n_i, t_i, rule)
+
+
+def _adjacent(
+    rel: Array, dist: Array, n_i: Array, t_i: Array, rule: str
+) -> tuple[int | None, int | None]:
+    """`adjacent_agents` from the offsets q_k − q_i and their lengths."""
+    if len(rel) == 0:
         return None, None
-    rel = q_nbrs - q_i
-    dist = np.sqrt((rel * rel).sum(axis=1))
-    dist[dist == 0] = 1.0
+    dist = np.where(dist == 0, 1.0, dist)
     along = rel @ t_i
     inward = (rel @ n_i) / dist
     ahead = along > 0  # eq 17
@@ -638,7 +685,7 @@ def desired_mode(
 def mode_transition(state: ModeState, wanted: Mode, debounce_ticks: int) -> ModeState:
     """Switch to `wanted` only after it was wanted for `debounce_ticks` consecutive ticks."""
     if wanted == state.mode:
-        return ModeState(state.mode)
+        return state if state.pending is None else ModeState(state.mode)
     count = state.count + 1 if wanted == state.pending else 1
     if count >= debounce_ticks:
         return ModeState(wanted)
@@ -670,10 +717,10 @@ class NeighbourStates:
             return cls.empty()
         ids, xs, ys, modes, quorum = zip(*rows, strict=True)
         return cls(
-            np.c_[xs, ys].astype(float),
-            np.asarray(modes, dtype=np.int64),
-            np.asarray(quorum, dtype=np.int64),
-            tuple(ids),
+            np.array((xs, ys), dtype=float).T.copy(),
+            np.array(modes, dtype=np.int64),
+            np.array(quorum, dtype=np.int64),
+            ids,
         )
 
     def __len__(self) -> int:
@@ -749,10 +796,13 @@ class CagingController:
 
         # Local neighbourhood: the control law's neighbours are those within sensing range.
         rel = neighbours.positions - q
-        nbr_q = neighbours.positions[(rel * rel).sum(axis=1) <= p.sensing_radius**2]
+        dist2 = (rel * rel).sum(axis=1)
+        nbr_q = neighbours.positions[dist2 <= p.sensing_radius**2]
 
         # Quorum and closure (eqs 17-22), among neighbours caging (SURROUND or TRANSPORT).
-        quorum, closure_flag, i_plus, i_minus = self._quorum_step(q, centre, cage, neighbours)
+        quorum, closure_flag, i_plus, i_minus = self._quorum_step(
+            q, centre, cage, neighbours, np.sqrt(dist2)
+        )
         if global_closure is not None:
             closure_flag = bool(global_closure)
             quorum = cage.n_min if closure_flag else quorum
@@ -803,20 +853,22 @@ class CagingController:
         )
 
     def _quorum_step(
-        self, q: Array, centre: Array, cage: Cage, neighbours: NeighbourStates
+        self, q: Array, centre: Array, cage: Cage, neighbours: NeighbourStates, dist: Array
     ) -> tuple[int, bool, str | None, str | None]:
+        """Eqs 17-22 among the caging neighbours; `dist` holds their distances |q_k − q|."""
         p = self.params
         if self.mode_state.mode == Mode.APPROACH or len(neighbours) == 0:
             self._members = frozenset()
             return 0, False, None, None
-        caging = neighbours.modes != int(Mode.APPROACH)
         ids = neighbours.ids or tuple(str(k) for k in range(len(neighbours)))
-        was = np.array([k in self._members for k in ids], dtype=bool)
-        member = caging & quorum_neighbour_mask(q, neighbours.positions, cage.d_min, p, was)
+        members = self._members
+        member = _quorum_members(dist, cage.d_min, p, lambda k: ids[k] in members)
+        member &= neighbours.modes != int(Mode.APPROACH)
         idx = member.nonzero()[0]
         self._members = frozenset(ids[k] for k in idx)
         n_i, t_i = frame_vectors(q, centre)
-        a, b = adjacent_agents(q, n_i, t_i, neighbours.positions[idx], p.adjacent_rule)
+        rel = neighbours.positions[idx] - q
+        a, b = _adjacent(rel, dist[idx], n_i, t_i, p.adjacent_rule)
         q_plus = int(neighbours.quorum[idx[a]]) if a is not None else None
         q_minus = int(neighbours.quorum[idx[b]]) if b is not None else None
         quorum = quorum_update(q_plus, q_minus, cage.n_min)  # eq 21

@@ -525,3 +525,34 @@ def test_element_radius_rule_selects_r_plus_l_or_r():
         ControllerParams(element_radius_rule="r-l")
     with pytest.raises(ValueError, match="contact_guard_rule"):
         ControllerParams(contact_guard_rule="slide")
+
+
+# --- the fast paths give the same bits as the plain formulas (docs/PERFORMANCE.md) ------------
+
+
+def test_scalar_expit_is_scipys_bit_for_bit():
+    from scipy.special import expit
+
+    x = np.concatenate([np.random.default_rng(3).normal(0, s, 20_000) for s in (0.1, 3, 50, 800)])
+    assert np.array_equal(np.array([b._expit(v) for v in x.tolist()]), expit(x))
+
+
+@pytest.mark.parametrize("rule", ["centred", "origin"])
+def test_fields_of_many_points_are_each_points_fields(rule):
+    params = ControllerParams(beta0_rule=rule)
+    pts = np.random.default_rng(4).uniform(-2.0, 2.0, (25, 2))
+    c = np.array([0.3, -0.2])
+    together = b.fields_at(pts, c, 0.58, params)
+    for k, q in enumerate(pts):
+        assert np.array_equal(together[:, k], b.fields_at(q, c, 0.58, params)[:, 0])
+
+
+def test_hysteresis_by_index_equals_hysteresis_by_mask():
+    rng = np.random.default_rng(5)
+    dist = rng.uniform(0.2, 1.2, 40)
+    was = rng.random(40) < 0.5
+    by_mask = b._quorum_members(dist, 0.6, P, was)
+    by_index = b._quorum_members(dist, 0.6, P, lambda k: bool(was[k]))
+    gap = dist - 2 * P.element_radius
+    assert np.array_equal(by_mask, by_index)
+    assert np.array_equal(by_mask, gap < np.where(was, 0.6 + P.quorum_hysteresis, 0.6))
