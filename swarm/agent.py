@@ -218,9 +218,10 @@ class Agent:
         state_cells: float = 0.0,
     ) -> None:
         self.session, self.keys, self.hal = session, keys, hal
-        # Neighbour discovery by cells (Scenario.state_cells): subscribe to the cells within two
-        # of one's own, so that a robot within one cell size is heard before and after either
-        # robot changes cell (lockstep needs its previous-tick state).
+        # Neighbour discovery by cells (Scenario.state_cells): subscribe to the 3 x 3 cells around
+        # one's own. A cell is wider than the sensing radius and the lockstep barrier's radius by
+        # more than a robot moves in a period (CELL_MARGIN), so a robot that matters is heard
+        # before and after either robot changes cell.
         self.state_cells = state_cells
         self._cell: tuple[int, int] | None = None
         self._cell_subs: list[zenoh.Subscriber] = []
@@ -351,8 +352,8 @@ class Agent:
                 self.session.declare_subscriber(
                     self.keys.states_in_cell((cell[0] + i, cell[1] + j)), self._on_state
                 )
-                for i in range(-2, 3)
-                for j in range(-2, 3)
+                for i in range(-1, 2)
+                for j in range(-1, 2)
             ]
             for sub in old:
                 sub.undeclare()

@@ -96,6 +96,7 @@ def _world(args: argparse.Namespace) -> int:
             remove_departed=(args.departed or ("keep" if args.ros2 is not None else "remove"))
             == "remove",
         )
+        server.latency_min_robots = args.latency_min_robots
         log.info(
             "world up: %s, %d robots expected, clock %s, seed %d",
             shape.name,
@@ -361,6 +362,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--latency-report", help="at exit, write control latency and delivery (JSON) here"
+    )
+    p.add_argument(
+        "--latency-min-robots",
+        type=int,
+        default=0,
+        metavar="N",
+        help="count latencies only while at least N robots are on the floor",
     )
     p.add_argument(
         "--no-truth",

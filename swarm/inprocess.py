@@ -78,7 +78,10 @@ def run_inprocess(
     answered: set[str] = set()
     states: dict[str, RobotState] = {}
     while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
-        with_scan = scans and world.time - last_scan >= world.config.sensors.laser_period - 1e-9
+        sensors = world.config.sensors
+        with_scan = (
+            scans and sensors.laser and world.time - last_scan >= sensors.laser_period - 1e-9
+        )
         if with_scan:
             last_scan = world.time
         frames = sensor_frames(
@@ -101,5 +104,5 @@ def run_inprocess(
         world.step()
     results = {**sup.results(), "runner": "inprocess", "wall_time": time.monotonic() - wall0}
     results["ticks"] = world.tick
-    results["laser"] = scans
+    results["laser"] = scans and sc.laser
     return results, sup.trace

@@ -17,6 +17,12 @@ from typing import Any
 from swarm.behaviors import Cage, ControllerParams
 from swarm.shapes import ObjectShape, l_shape, polygon, torus
 
+EXPECT_RADIUS = 3.5  # lockstep barrier: robots within this distance (m, truth) are waited for
+# Neighbour cells are wider than the radius that must be heard by this much, more than a robot
+# moves in one control period (0.3 m/s x dt <= 1 s), so the 3 x 3 cells around the cell a robot
+# subscribed for last period still hold everyone it must hear this period (agent.py).
+CELL_MARGIN = 0.5
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -44,6 +50,7 @@ class Scenario:
     tracker_sigma_xy: float = 0.025
     tracker_sigma_theta_deg: float = 5.0
     laser_beams: int = 61
+    laser: bool = True  # off: no scans at all (the caging uses positions only; large teams)
     global_closure: bool = False
     reference_governor: bool = True  # supervisor holds c(t) while the object lags (see supervisor)
     goal_correction: bool = True  # supervisor nudges c at the end until the object is home
@@ -66,10 +73,12 @@ class Scenario:
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"scenario: {name} must be > 0, got {value}")
         params = ControllerParams.from_dict(self.controller)  # unknown or bad names fail here
-        if self.state_cells and not self.state_cells >= max(params.sensing_radius, 3.5):
+        least = max(params.sensing_radius, EXPECT_RADIUS) + CELL_MARGIN
+        if self.state_cells and not self.state_cells >= least:
             raise ValueError(
                 "scenario: state_cells must be 0 or at least the sensing radius and the "
-                f"lockstep barrier's 3.5 m, got {self.state_cells}"
+                f"lockstep barrier's {EXPECT_RADIUS} m, plus {CELL_MARGIN} m "
+                f"(>= {least:g}), got {self.state_cells}"
             )
 
     def shape(self) -> ObjectShape:

@@ -52,6 +52,7 @@ class SensorSpec:
     laser_range_min: float = 0.02
     laser_range_max: float = 5.6
     laser_period: float = 0.1  # s (10 Hz)
+    laser: bool = True  # off: frames carry no scan (the caging controller reads none)
 
     def __post_init__(self) -> None:
         if self.tracker_sigma_xy < 0 or self.tracker_sigma_theta < 0:

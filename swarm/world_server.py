@@ -32,7 +32,7 @@ from swarm.messages import (
     WorldInfo,
     encode,
 )
-from swarm.scenario import Scenario
+from swarm.scenario import EXPECT_RADIUS, Scenario
 from swarm.shapes import ObjectShape
 from swarm.world import SensorSpec, World, WorldConfig, spawn_poses
 
@@ -45,7 +45,6 @@ WATCHDOG_S = 0.5
 # A robot whose liveliness token goes is removed only if it stays gone this long: a router
 # restart takes every token away at once, and they come back as the sessions reconnect.
 DEPARTED_GRACE_S = 3.0
-EXPECT_RADIUS = 3.5  # lockstep barrier: robots within this distance (m, truth) are waited for
 
 
 @dataclass
@@ -110,6 +109,7 @@ class WorldServer:
         self.latencies: list[float] = []
         self.frames_sent = 0
         self.latency_warmup = 3.0  # s after the first frame before latencies count
+        self.latency_min_robots = 0  # ... and only while this many robots are on the floor
         self._first_frame: float | None = None
         # With a ROS 2 config the robots' sensors and motors are ROS 2 topics (world_ros2.py).
         self.ros2 = ros2
@@ -285,7 +285,8 @@ class WorldServer:
 
     def _publish_frames(self, expect_from: set[str]) -> None:
         w = self.world
-        with_scan = w.time - self._last_scan_time >= w.config.sensors.laser_period - 1e-9
+        sensors = w.config.sensors
+        with_scan = sensors.laser and w.time - self._last_scan_time >= sensors.laser_period - 1e-9
         if with_scan:
             self._last_scan_time = w.time
         if self.face is not None:
@@ -304,7 +305,8 @@ class WorldServer:
             now = time.monotonic()
             self._first_frame = self._first_frame or now
             self._sent_at.pop(w.tick - 200, None)
-            if now - self._first_frame >= self.latency_warmup:
+            counting = len(w.robots) >= self.latency_min_robots
+            if counting and now - self._first_frame >= self.latency_warmup:
                 self._sent_at[w.tick] = now
                 self.frames_sent += len(self._frames)
         for robot, payload in self._frames.items():
@@ -546,6 +548,7 @@ def build_world(sc: Scenario, arena: float | None = None) -> tuple[World, list[P
             tracker_sigma_xy=sc.tracker_sigma_xy,
             tracker_sigma_theta=math.radians(sc.tracker_sigma_theta_deg),
             laser_beams=sc.laser_beams,
+            laser=sc.laser,
         ),
     )
     world = World(config, sc.shape(), Pose2D(sc.object_x, sc.object_y, 0.0))

@@ -47,3 +47,9 @@ def test_cells_give_the_all_to_all_trajectory(swarm, tmp_path):
     assert json.loads(trace.read_text()) == alone_trace
     cells = {tuple(k.rsplit("/", 2)[-2:]) for k in run.state_keys}
     assert len(cells) > 1  # states went out under more than one cell
+
+
+def test_cells_must_exceed_the_barrier_radius_by_the_margin():
+    with pytest.raises(ValueError, match="4"):
+        Scenario(state_cells=3.6)  # wide enough for sensing and the barrier, not the margin
+    assert Scenario(state_cells=4.0).state_cells == 4.0

@@ -90,3 +90,17 @@ def test_swarm_run_writes_report_and_trace(tmp_path):
     assert data["seed"] == 4 and data["scenario"]["clock"] == "lockstep"
     assert data["runner"] == "inprocess" and data["phase"] == "failure"
     assert len(json.loads(trace.read_text())) == 62  # ticks 0 .. 61: the first past 3 s
+
+
+def test_laser_off_sends_no_scans():
+    from swarm.world_server import build_world, sensor_frames
+
+    world, spawn = build_world(Scenario(robots=2, laser=False))
+    assert world.config.sensors.laser is False
+    results, _ = run_inprocess(Scenario(robots=2, laser=False), max_ticks=5)
+    assert results["laser"] is False
+    world, spawn = build_world(Scenario(robots=2))
+    for key, pose in zip(("a", "b"), spawn, strict=True):
+        world.add_robot(key, pose)
+    frames = sensor_frames(world, with_scan=True, lockstep=True, expect_from=set(), task_seq=0)
+    assert all(f.scan is not None for f in frames.values())
