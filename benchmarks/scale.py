@@ -3,6 +3,7 @@
     python -m benchmarks.scale                                  # 100 robots at 10 Hz
     python -m benchmarks.scale --scenario benchmarks/scale/fifty.toml   # 50 at 20 Hz
     python -m benchmarks.scale --robots 20 --timeout 300         # a smaller team, same object
+    python -m benchmarks.scale --inprocess                      # the same task, in-process only
 
 One agent process per robot, the world server (realtime, at the scenario's dt) and the
 supervisor, behind one router; the scenario turns on neighbour discovery by spatial cells
@@ -12,7 +13,9 @@ until the supervisor's verdict or the timeout.
 Measured: start-up (every robot on the floor), the world's tracker-sample → command latency and
 delivery while the whole team is on the floor (`swarm world --latency-min-robots`), CPU and memory
 per agent, the machine's load from these processes, and the task's outcome. Prints a table and
-writes JSON (`--json`). Nothing is asserted.
+writes JSON (`--json`). Nothing is asserted. `--inprocess` runs the same scenario in the
+in-process runner instead (lockstep, no bus): whether the algorithm cages that team at all,
+apart from what this machine's cores can carry in real time.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import msgspec
 
 from benchmarks.floor import cpu_cores, rss_mb
 from swarm import bus
+from swarm.inprocess import run_inprocess
 from swarm.launcher import ProcessGroup, free_port
 from swarm.messages import WorldTruth
 from swarm.scenario import load_scenario
@@ -130,6 +134,20 @@ def run_scale(
     }
 
 
+def run_scale_inprocess(scenario: Path, robots: int | None = None) -> dict[str, Any]:
+    """The scenario's task in the in-process runner (lockstep, no laser): the outcome only."""
+    sc = load_scenario(scenario, robots=robots)
+    results, _ = run_inprocess(sc, scans=False)
+    return {
+        "robots": sc.robots,
+        "rate_hz": 1.0 / sc.dt,
+        "runner": "inprocess",
+        **{k: results.get(k) for k in ("success", "reason", "t_success", "overlaps")},
+        "wall_s": results["wall_time"],
+        "x_real_time": results["sim_time"] / results["wall_time"],
+    }
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     """The runs as a Markdown table."""
     lines = [
@@ -138,6 +156,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         "|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
+        if r.get("runner") == "inprocess":
+            continue
         outcome = (
             f"success at {r['t_success']:.1f} s, {r['overlaps']} overlaps"
             if r.get("success")
@@ -161,13 +181,18 @@ def main() -> None:
     parser.add_argument("--scenario", action="append", help="scenario file (repeatable)")
     parser.add_argument("--robots", type=int, help="team size instead of the scenario's")
     parser.add_argument("--timeout", type=float, default=600.0, help="wall seconds per run")
+    parser.add_argument("--inprocess", action="store_true", help="the in-process runner only")
     parser.add_argument("--json", default=str(ROOT / "benchmarks/scale-last.json"))
     args = parser.parse_args()
     rows = []
     for path in args.scenario or [str(HUNDRED)]:
-        rows.append(run_scale(Path(path), args.robots, args.timeout))
+        if args.inprocess:
+            rows.append(run_scale_inprocess(Path(path), args.robots))
+        else:
+            rows.append(run_scale(Path(path), args.robots, args.timeout))
         print(json.dumps(rows[-1]), flush=True)
-    print(table(rows))
+    if not args.inprocess:
+        print(table(rows))
     Path(args.json).write_text(
         json.dumps({"date": time.strftime("%Y-%m-%d %H:%M UTC"), "runs": rows}, indent=2)
     )
