@@ -47,6 +47,7 @@ def peer(
     neighbours: list[int] | None,
 ) -> int:
     """One publisher/subscriber; writes {"latencies": [...], "sent": n} to out."""
+    bus.use_client_runtime()  # the same threads as the project's clients
     session = zenoh.open(bus.client_config(endpoint))
     latencies: list[float] = []
     lock = threading.Lock()

@@ -55,6 +55,7 @@ def responder(endpoint: str, run: str, key: str) -> int:
 
     stop = threading.Event()
     bus.install_stop_handlers(stop)
+    bus.use_client_runtime()
     session = zenoh.open(bus.client_config(endpoint))
     hal = SimulatedHAL(session, bus.Keys(run), key)
     try:
@@ -102,6 +103,7 @@ def lockstep_rate(n: int, seconds: float) -> float:
 
 def tick_rate(endpoint: str, run: str, seconds: float) -> float:
     """The world's ticks per second over `seconds`, once it has passed tick 20."""
+    bus.use_client_runtime()
     session = zenoh.open(bus.client_config(endpoint))
     dec = msgspec.msgpack.Decoder(WorldTruth)
     ticks: list[tuple[float, int]] = []

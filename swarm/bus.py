@@ -11,6 +11,7 @@ import contextlib
 import json
 import logging
 import math
+import os
 import signal
 import threading
 import time
@@ -30,8 +31,24 @@ LEASE_MS = 1500
 # to 4 s); the swarm's promise is to resume within 2 s of a router restart.
 RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
 
+# Client processes run each of Zenoh's thread pools with one worker (the default gives rx two).
+# On the 2-core machine it answered more frames at N = 20 in 5 of 5 paired runs (0.93 against
+# 0.88) and raised the local floor's delivery at 50 processes (docs/PERFORMANCE.md). A
+# ZENOH_RUNTIME in the environment wins; routers keep Zenoh's default.
+CLIENT_RUNTIME = (
+    "("
+    + ", ".join(f"{pool}: (worker_threads: 1)" for pool in ("app", "acc", "tx", "rx", "net"))
+    + ")"
+)
+
 T = TypeVar("T")
 log = logging.getLogger("swarm.bus")
+
+
+def use_client_runtime() -> None:
+    """Give this process's Zenoh runtime `CLIENT_RUNTIME` unless ZENOH_RUNTIME is set (Zenoh
+    reads it when the first session opens)."""
+    os.environ.setdefault("ZENOH_RUNTIME", CLIENT_RUNTIME)
 
 
 def _base_config(mode: str) -> dict[str, Any]:
@@ -86,6 +103,7 @@ def open_client(connect: str, role: str, wait_for_router: bool = True) -> zenoh.
             log.warning("%s: no router reachable at %s yet; waiting for one", role, connect)
 
     threading.Thread(target=warn, daemon=True).start()
+    use_client_runtime()
     try:
         return zenoh.open(client_config(connect, wait_for_router))
     finally:
@@ -109,6 +127,8 @@ def run_router(listen: str | list[str], connect: list[str] | None = None) -> int
     """Run a Zenoh router in this process until SIGINT/SIGTERM."""
     stop = threading.Event()
     install_stop_handlers(stop)
+    if os.environ.get("ZENOH_RUNTIME") == CLIENT_RUNTIME:
+        del os.environ["ZENOH_RUNTIME"]  # inherited from a client parent (swarm up), not chosen
     with zenoh.open(router_config(listen, connect)) as session:
         log.info("router %s listening on %s", session.zid(), listen)
         print(f"router listening on {listen}", flush=True)
