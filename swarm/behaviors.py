@@ -455,8 +455,8 @@ def control_velocity(
     c = _finite_point(c, "c")
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
     m = len(q_nbrs)
-    # The fields at q_i and at every neighbour in one evaluation (elementwise, so each point's
-    # value is exactly what a separate evaluation gives).
+    # The fields at q_i and at every neighbour in one evaluation: elementwise, so each point's
+    # value is what `fields_at` gives for that point alone (array squares, never 0-d `pow`).
     if params.pair_field_at == "neighbour" and m:
         both = fields_at(np.concatenate((q_i[None], q_nbrs)), c, r_cage, params)
         nbr_fields = both[:, 1:]
