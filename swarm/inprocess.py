@@ -78,10 +78,7 @@ def run_inprocess(
     answered: set[str] = set()
     states: dict[str, RobotState] = {}
     while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
-        sensors = world.config.sensors
-        with_scan = (
-            scans and sensors.laser and world.time - last_scan >= sensors.laser_period - 1e-9
-        )
+        with_scan = scans and world.config.sensors.scan_due(world.time, last_scan)
         if with_scan:
             last_scan = world.time
         frames = sensor_frames(

@@ -60,6 +60,10 @@ class SensorSpec:
         if not 2 <= self.laser_beams <= URG_LAST - URG_FIRST + 1:
             raise ValueError(f"laser_beams must be in [2, 682], got {self.laser_beams}")
 
+    def scan_due(self, now: float, last_scan: float) -> bool:
+        """Whether this tick's frames carry a scan: the laser is on and a period has passed."""
+        return self.laser and now - last_scan >= self.laser_period - 1e-9
+
 
 @dataclass(frozen=True)
 class WorldConfig:

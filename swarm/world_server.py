@@ -285,8 +285,7 @@ class WorldServer:
 
     def _publish_frames(self, expect_from: set[str]) -> None:
         w = self.world
-        sensors = w.config.sensors
-        with_scan = sensors.laser and w.time - self._last_scan_time >= sensors.laser_period - 1e-9
+        with_scan = w.config.sensors.scan_due(w.time, self._last_scan_time)
         if with_scan:
             self._last_scan_time = w.time
         if self.face is not None:
