@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -36,14 +37,49 @@ def reference_time(traj: Trajectory, now: float) -> float:
     return max(0.0, now - traj.t0 - held)
 
 
+class _Polyline(NamedTuple):
+    """A path's points, its segments, their lengths and the arc length at each point."""
+
+    pts: np.ndarray
+    seg: np.ndarray
+    lengths: np.ndarray
+    cum: np.ndarray
+
+
+_POLYLINES: dict[tuple[object, ...], _Polyline] = {}
+
+
+def _polyline(traj: Trajectory) -> _Polyline:
+    """The path's geometry, computed once per shape: every robot asks for c(t) every tick."""
+    key = (
+        traj.kind,
+        traj.heading,
+        traj.goal,
+        traj.origin,
+        traj.length,
+        traj.amplitude,
+        traj.wavelength,
+        tuple(tuple(p) for p in traj.points),
+    )
+    line = _POLYLINES.get(key)
+    if line is None:
+        if len(_POLYLINES) >= 64:
+            _POLYLINES.clear()
+        pts = path_points(traj)
+        seg = np.diff(pts, axis=0)
+        lengths = np.hypot(*seg.T)
+        cum = np.concatenate([[0.0], np.cumsum(lengths)])
+        for arr in (pts, seg, lengths, cum):
+            arr.flags.writeable = False  # shared by every caller
+        line = _POLYLINES[key] = _Polyline(pts, seg, lengths, cum)
+    return line
+
+
 def reference(traj: Trajectory, now: float) -> tuple[np.ndarray | None, np.ndarray]:
     """(c(t), ċ(t)) in world coordinates; c is None until the trajectory is anchored."""
     if traj.origin is None or traj.t0 is None:
         return None, np.zeros(2)
-    pts = path_points(traj)
-    seg = np.diff(pts, axis=0)
-    lengths = np.hypot(*seg.T)
-    cum = np.concatenate([[0.0], np.cumsum(lengths)])
+    pts, seg, lengths, cum = _polyline(traj)
     s = traj.speed * reference_time(traj, now)
     origin = np.asarray(traj.origin, dtype=float)
     if cum[-1] <= 0.0 or s >= cum[-1]:
