@@ -483,43 +483,50 @@ def contact_guard(
     "stop" zeroes u (it never invents motion the fields did not ask for, e.g. into the cage).
     "project" returns the u' nearest to u with u'·e_j ≤ 0 for every such neighbour's direction
     e_j (the exact minimum-norm correction for one or two active constraints; zero if none fits).
+    Dot products are written out (never BLAS, whose fused multiply-adds differ by CPU).
     """
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
     if len(q_nbrs) == 0:
         return u
     rel = q_nbrs - q_i
-    dist2 = (rel * rel).sum(axis=1)
+    dist2 = np.add.reduce(rel * rel, axis=1)
     # A neighbour exactly at q_i gives no direction to guard (the pair terms separate them).
-    close = (dist2 < distance * distance) & (dist2 > 1e-18)
-    if not close.any():
+    close = ((dist2 < distance * distance) & (dist2 > 1e-18)).nonzero()[0]
+    if len(close) == 0:
         return u
-    e = rel[close] / np.sqrt(dist2[close])[:, None]
-    if not ((e @ u) > 0).any():
+    e = (rel[close] / np.sqrt(dist2[close])[:, None]).tolist()
+    ux, uy = float(u[0]), float(u[1])
+    if not any(ex * ux + ey * uy > 0 for ex, ey in e):
         return u
     if rule == "stop":
         return np.zeros(2)
     # Candidates: u projected off each single constraint and off each pair; keep the nearest
     # feasible one (in 2-D the optimum has at most two active constraints).
-    candidates = [u - max(0.0, float(ej @ u)) * ej for ej in e]
+    candidates = []
+    for ex, ey in e:
+        along = max(0.0, ex * ux + ey * uy)
+        candidates.append((ux - along * ex, uy - along * ey))
     for a in range(len(e)):
         for b in range(a + 1, len(e)):
-            candidates.append(_project_pair(u, e[a], e[b]))
-    best = np.zeros(2)
-    best_cost = float(u @ u)
-    for cand in candidates:
-        if cand is None or ((e @ cand) > 1e-12).any():
+            candidates.append(_project_pair(ux, uy, e[a], e[b]))
+    best, best_cost = (0.0, 0.0), ux * ux + uy * uy
+    for cx, cy in candidates:
+        if any(ex * cx + ey * cy > 1e-12 for ex, ey in e):
             continue
-        cost = float((cand - u) @ (cand - u))
+        cost = (cx - ux) * (cx - ux) + (cy - uy) * (cy - uy)
         if cost < best_cost:
-            best, best_cost = cand, cost
-    return best
+            best, best_cost = (cx, cy), cost
+    return np.array(best)
 
 
-def _project_pair(u: Array, e1: Array, e2: Array) -> Array | None:
+def _project_pair(
+    ux: float, uy: float, e1: Sequence[float], e2: Sequence[float]
+) -> tuple[float, float]:
     """u projected onto {x : x·e1 = 0, x·e2 = 0}: zero unless e1 ∥ e2, then off their line."""
     if abs(e1[0] * e2[1] - e1[1] * e2[0]) > 1e-9:
-        return np.zeros(2)
-    return u - float(e1 @ u) * e1
+        return 0.0, 0.0
+    along = e1[0] * ux + e1[1] * uy
+    return ux - along * e1[0], uy - along * e1[1]
 
 
 def saturate(u: Array, limit: float) -> Array:
@@ -623,8 +630,9 @@ def _adjacent(
     if len(rel) == 0:
         return None, None
     dist = np.where(dist == 0, 1.0, dist)
-    along = rel @ t_i
-    inward = (rel @ n_i) / dist
+    x, y = rel[:, 0], rel[:, 1]
+    along = x * t_i[0] + y * t_i[1]  # written out: BLAS's fused multiply-adds differ by CPU
+    inward = (x * n_i[0] + y * n_i[1]) / dist
     ahead = along > 0  # eq 17
     behind = along < 0  # eq 18
     if rule == "same_sign":

@@ -78,8 +78,10 @@ def minimum_width(hull: Array) -> float:
         length = math.hypot(*edge)
         if length == 0.0:
             continue
-        normal = np.array([-edge[1], edge[0]]) / length
-        best = min(best, float(np.max(np.abs((hull - p) @ normal))))
+        nx, ny = -edge[1] / length, edge[0] / length
+        rel = hull - p
+        # Written out, not `@`: BLAS's fused multiply-adds differ by CPU.
+        best = min(best, float(np.max(np.abs(rel[:, 0] * nx + rel[:, 1] * ny))))
     return best
 
 

@@ -556,3 +556,17 @@ def test_hysteresis_by_index_equals_hysteresis_by_mask():
     gap = dist - 2 * P.element_radius
     assert np.array_equal(by_mask, by_index)
     assert np.array_equal(by_mask, gap < np.where(was, 0.6 + P.quorum_hysteresis, 0.6))
+
+
+def test_guard_projection_is_the_written_out_formula_bit_for_bit():
+    # Written out, never BLAS: OpenBLAS's fused multiply-adds differ in the last bit by CPU.
+    rng = np.random.default_rng(6)
+    for _ in range(500):
+        nbr = rng.uniform(-0.3, 0.3, (1, 2))
+        ux, uy = rng.uniform(-1, 1, 2).tolist()
+        out = b.contact_guard(np.array([ux, uy]), np.zeros(2), nbr, 0.42, "project")
+        d = math.sqrt(nbr[0, 0] * nbr[0, 0] + nbr[0, 1] * nbr[0, 1])
+        ex, ey = nbr[0, 0] / d, nbr[0, 1] / d
+        along = ex * ux + ey * uy
+        want = [ux, uy] if along <= 0 else [ux - along * ex, uy - along * ey]
+        assert out.tolist() == want
