@@ -308,7 +308,7 @@ def grad_navigation(
     """∇φ of eq 4: γ(2β0∇γ − γ∇β0)/(γ² + β0)²; centred: 2γ(2β0 + γ)(q − c)/(γ² + β0)²."""
     q = np.asarray(q, dtype=float)
     rel = q - c
-    rel2 = (rel * rel).sum(axis=-1)
+    rel2 = np.add.reduce(rel * rel, axis=-1)  # = .sum(axis=-1), without its Python wrapper
     g = rel2 - r_cage * r_cage
     if rule == "centred":
         b = workspace_radius * workspace_radius - rel2
@@ -369,9 +369,9 @@ def pair_terms(
     Returns (X(2), X(4), den2, den4), X shaped (m,) or (F, m).
     """
     diff = q_i - q_j
-    dist = np.sqrt((diff * diff).sum(axis=-1))
+    dist = np.sqrt(np.add.reduce(diff * diff, axis=-1))
     den2, den4 = pair_denominators(dist, contact, margin)
-    proj = (diff * fields_j).sum(axis=-1)
+    proj = np.add.reduce(diff * fields_j, axis=-1)
     return proj / den2, proj / den4, den2, den4
 
 
@@ -382,7 +382,7 @@ def interaction_sum(
     if len(q_j) == 0:
         return np.zeros(np.shape(fields_j)[:-2])
     x2, x4, den2, den4 = pair_terms(q_i, q_j, fields_j, contact, margin)
-    return (sigma_plus(x2) / den2 - sigma_minus(x4) / den4).sum(axis=-1)
+    return np.add.reduce(sigma_plus(x2) / den2 - sigma_minus(x4) / den4, axis=-1)
 
 
 def fields_at(points: Array, c: Array, r_cage: float, params: ControllerParams) -> Array:
@@ -804,7 +804,7 @@ class CagingController:
 
         # Local neighbourhood: the control law's neighbours are those within sensing range.
         rel = neighbours.positions - q
-        dist2 = (rel * rel).sum(axis=1)
+        dist2 = np.add.reduce(rel * rel, axis=1)
         nbr_q = neighbours.positions[dist2 <= p.sensing_radius**2]
 
         # Quorum and closure (eqs 17-22), among neighbours caging (SURROUND or TRANSPORT).
@@ -873,7 +873,7 @@ class CagingController:
         member = _quorum_members(dist, cage.d_min, p, lambda k: ids[k] in members)
         member &= neighbours.modes != int(Mode.APPROACH)
         idx = member.nonzero()[0]
-        self._members = frozenset(ids[k] for k in idx)
+        self._members = frozenset([ids[k] for k in idx.tolist()])
         n_i, t_i = frame_vectors(q, centre)
         rel = neighbours.positions[idx] - q
         a, b = _adjacent(rel, dist[idx], n_i, t_i, p.adjacent_rule)
