@@ -75,14 +75,14 @@ def run_inprocess(
     limits = MotorLimits(v_max=world.config.robot.v_max, w_max=world.config.robot.w_max)
     task_seq = sup.task.seq
     last_scan = -1e9
-    answered: set[str] = set()
     states: dict[str, RobotState] = {}
     while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
         with_scan = scans and world.config.sensors.scan_due(world.time, last_scan)
         if with_scan:
             last_scan = world.time
+        # No barrier here (states are handed over below), so the frames name no robots to wait for.
         frames = sensor_frames(
-            world, with_scan=with_scan, lockstep=True, expect_from=answered, task_seq=task_seq
+            world, with_scan=with_scan, lockstep=True, expect_from=set(), task_seq=task_seq
         )
         truth = world.truth("lockstep")
         sup.judge(truth, {r.key: states[r.key] for r in truth.robots if r.key in states})
@@ -97,7 +97,6 @@ def run_inprocess(
             for other, core in robots.items():
                 if other != key:
                     core.hear(key, state, world.time)
-        answered = set(frames)
         world.step()
     results = {**sup.results(), "runner": "inprocess", "wall_time": time.monotonic() - wall0}
     results["ticks"] = world.tick

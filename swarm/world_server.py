@@ -508,11 +508,11 @@ def sensor_frames(
     Lockstep frames name the robots (within `EXPECT_RADIUS`, truth) whose states of the previous
     tick the agent must wait for, and the task (by seq) in force for this tick.
     """
-    positions = {t.key: (t.x, t.y) for t in world.robot_truth()} if lockstep else {}
+    positions = {t.key: (t.x, t.y) for t in world.robot_truth()} if expect_from else {}
     frames = {}
     for robot in list(world.robots):
         expect: list[str] = []
-        if lockstep:
+        if lockstep and expect_from:
             x, y = positions[robot]
             expect = sorted(
                 k
