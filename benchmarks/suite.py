@@ -13,6 +13,8 @@ import argparse
 import json
 import os
 import platform
+import re
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -28,6 +30,7 @@ from swarm.scenario import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.05
+DECIDE = re.compile(r"CPU per step .*?decide (\d+) /")
 
 
 def realtime(n: int, seconds: float) -> dict[str, Any]:
@@ -58,9 +61,10 @@ def realtime(n: int, seconds: float) -> dict[str, Any]:
     return {"n": n, **data, "cpu_per_agent": cpu, "rss_mb_per_agent": rss, "world_cpu": world_cpu}
 
 
-def lockstep_project(n: int, seconds: float) -> float:
+def lockstep_project(n: int, seconds: float) -> tuple[float, float | None]:
     """Lockstep ticks per second of a `swarm up` with n agents (and the supervisor's acks), in
-    a window after start-up, as `lockstep_rate` measures the floor."""
+    a window after start-up, as `lockstep_rate` measures the floor; and the agents' median CPU
+    per decision (µs, from the summary each agent logs when it stops)."""
     port = free_port()
     run = f"ls{n}"
     with tempfile.TemporaryDirectory() as folder:
@@ -87,9 +91,20 @@ def lockstep_project(n: int, seconds: float) -> float:
             ],
         )
         try:
-            return tick_rate(f"tcp/127.0.0.1:{port}", run, seconds)
+            rate = tick_rate(f"tcp/127.0.0.1:{port}", run, seconds)
         finally:
             group.stop()
+        return rate, agent_decide_us(Path(folder) / run)
+
+
+def agent_decide_us(folder: Path) -> float | None:
+    """The median over agents of their logged p50 CPU per decision (µs)."""
+    found = []
+    for log in folder.glob("agent-*.log"):
+        match = DECIDE.search(log.read_text(errors="replace"))
+        if match:
+            found.append(float(match.group(1)))
+    return statistics.median(found) if found else None
 
 
 def inprocess(n: int, duration: float) -> float:
@@ -166,20 +181,32 @@ def main() -> None:
 
     print("\n## Lockstep and in-process (× real time, dt = 0.05 s)\n")
     print(
-        "| robots | floor: HAL responders | project: lockstep agents | ratio | in-process runner |"
+        "| robots | floor: HAL responders | floor: responders with states | "
+        "project: lockstep agents | ratio to the floor with states | in-process runner | "
+        "agent CPU per decision (µs) |"
     )
-    print("|---:|---:|---:|---:|---:|")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
     out["lockstep"] = []
     for n in (2,) if q else (4, 20):
         floor_x = lockstep_rate(n, 2.0 if q else 5.0) * DT
-        project_x = lockstep_project(n, 2.0 if q else 10.0) * DT
+        states_x = lockstep_rate(n, 2.0 if q else 5.0, broadcast=True) * DT
+        rate, decide_us = lockstep_project(n, 2.0 if q else 10.0)
+        project_x = rate * DT
         inproc_x = inprocess(n, 5.0 if q else 60.0)
         out["lockstep"].append(
-            {"n": n, "floor_x": floor_x, "project_x": project_x, "inprocess_x": inproc_x}
+            {
+                "n": n,
+                "floor_x": floor_x,
+                "floor_states_x": states_x,
+                "project_x": project_x,
+                "agent_decide_us": decide_us,
+                "inprocess_x": inproc_x,
+            }
         )
         print(
-            f"| {n} | {floor_x:.1f}× | {project_x:.1f}× | {project_x / floor_x:.2f} | "
-            f"{inproc_x:.1f}× |"
+            f"| {n} | {floor_x:.1f}× | {states_x:.1f}× | {project_x:.1f}× | "
+            f"{project_x / states_x:.2f} | {inproc_x:.1f}× | "
+            f"{'-' if decide_us is None else f'{decide_us:.0f}'} |"
         )
 
     t2 = table2_wall()

@@ -4,7 +4,9 @@
 
 Part 1 times the physics step, the tracker and the laser separately, in process, for 4, 20 and 50
 robots. Part 2 starts a real router, a lockstep world and N processes that answer every frame at
-once (`python -m benchmarks.world responder`), and counts ticks per second. Prints tables only.
+once (`python -m benchmarks.world responder`), and counts ticks per second: once with nothing
+else on the bus, once with each process also publishing a state per tick, hearing everyone's and
+waiting for them as an agent does (the floor of the project's lockstep). Prints tables only.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import sys
 import tempfile
 import threading
 import time
+from functools import partial
 from pathlib import Path
 
 import msgspec
@@ -21,7 +24,7 @@ import zenoh
 
 from swarm import bus
 from swarm.launcher import ProcessGroup, free_port
-from swarm.messages import Pose2D, WorldTruth
+from swarm.messages import Pose2D, RobotState, WorldTruth, encode
 from swarm.shapes import torus
 from swarm.world import World, WorldConfig, spawn_poses
 
@@ -50,25 +53,75 @@ def per_step_costs(n: int, steps: int = 100) -> tuple[float, float, float]:
     return physics, tracker, laser
 
 
-def responder(endpoint: str, run: str, key: str) -> int:
+def responder(endpoint: str, run: str, key: str, broadcast: str = "") -> int:
+    """A HAL process that answers every frame at once. With `broadcast` it also does what an
+    agent does on the bus each tick: it waits for the states of the previous tick from every
+    robot the frame names, publishes a state of its own and only then answers."""
     from swarm.hal.simulated import SimulatedHAL
 
     stop = threading.Event()
     bus.install_stop_handlers(stop)
     bus.use_client_runtime()
     session = zenoh.open(bus.client_config(endpoint))
-    hal = SimulatedHAL(session, bus.Keys(run), key)
+    keys = bus.Keys(run)
+    hal = SimulatedHAL(session, keys, key)
+    heard: dict[str, int] = {}
+    cond = threading.Condition()
+    decoder = msgspec.msgpack.Decoder(RobotState)
+
+    def on_state(sample: zenoh.Sample) -> None:
+        state = decoder.decode(sample.payload.to_bytes())
+        with cond:
+            heard[bus.Keys.robot_of(str(sample.key_expr))] = state.tick
+            cond.notify_all()
+
+    entities = []
+    if broadcast:
+        entities = [
+            session.declare_subscriber(keys.all_states, on_state),
+            session.declare_publisher(
+                keys.state(key), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            ),
+        ]
     try:
         while not stop.is_set():
-            if hal.wait_frame(0.5) is not None:
-                hal.set_velocity(0.0, 0.0)
+            frame = hal.wait_frame(0.5)
+            if frame is None:
+                continue
+            if broadcast:
+                with cond:
+                    cond.wait_for(partial(_all_heard, heard, frame.expect, frame.tick - 1), 2.0)
+                pose = frame.pose
+                state = RobotState(
+                    seq=frame.tick + 1,
+                    tick=frame.tick,
+                    stamp=frame.stamp,
+                    x=pose.x,
+                    y=pose.y,
+                    theta=pose.theta,
+                    vx=0.0,
+                    vy=0.0,
+                    mode=0,
+                    quorum=0,
+                    closure=False,
+                )
+                entities[1].put(encode(state))
+            hal.set_velocity(0.0, 0.0)
     finally:
+        for entity in entities:
+            entity.undeclare()
         hal.close()
         bus.close_quietly(session)
     return 0
 
 
-def lockstep_rate(n: int, seconds: float) -> float:
+def _all_heard(heard: dict[str, int], expect: list[str], tick: int) -> bool:
+    return all(heard.get(k, -1) >= tick for k in expect)
+
+
+def lockstep_rate(n: int, seconds: float, broadcast: bool = False) -> float:
+    """Ticks per second of a lockstep world with n responders (`broadcast`: with the agents'
+    all-to-all states and their barrier)."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run = f"bench{n}"
     with tempfile.TemporaryDirectory() as folder:
@@ -93,7 +146,9 @@ def lockstep_rate(n: int, seconds: float) -> float:
         )
         for i in range(n):
             group.start(
-                f"hal-{i}", ["responder", endpoint, run, f"r{i:03d}"], module="benchmarks.world"
+                f"hal-{i}",
+                ["responder", endpoint, run, f"r{i:03d}", "broadcast" if broadcast else ""],
+                module="benchmarks.world",
             )
         try:
             return tick_rate(endpoint, run, seconds)
@@ -128,7 +183,7 @@ def tick_rate(endpoint: str, run: str, seconds: float) -> float:
 
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == "responder":
-        sys.exit(responder(*sys.argv[2:5]))
+        sys.exit(responder(*sys.argv[2:6]))
     parser = argparse.ArgumentParser()
     parser.add_argument("--quick", action="store_true", help="fewer sizes, shorter windows")
     args = parser.parse_args()
@@ -139,11 +194,13 @@ def main() -> None:
         physics, tracker, laser = per_step_costs(n, 50 if args.quick else 200)
         print(f"| {n} | {physics * 1e3:.2f} | {tracker * 1e3:.2f} | {laser * 1e3:.2f} |")
     print()
-    print("| robots (HAL processes) | lockstep ticks/s | × real time (dt = 0.05 s) |")
-    print("|---:|---:|---:|")
+    print("| robots (HAL processes) | states | lockstep ticks/s | × real time (dt = 0.05 s) |")
+    print("|---:|---|---:|---:|")
     for n in (4,) if args.quick else (4, 20):
-        rate = lockstep_rate(n, 2.0 if args.quick else 5.0)
-        print(f"| {n} | {rate:.0f} | {rate * 0.05:.1f}× |")
+        for broadcast in (False, True):
+            rate = lockstep_rate(n, 2.0 if args.quick else 5.0, broadcast)
+            label = "all-to-all, barrier" if broadcast else "none"
+            print(f"| {n} | {label} | {rate:.0f} | {rate * 0.05:.1f}× |")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,36 @@ class _Heard:
     state: RobotState
     received: float
     previous: RobotState | None = None  # lockstep may need the state one tick older
+
+
+class StepCost:
+    """The CPU time (this thread's) each control step spends deciding and telling, over the last
+    `keep` steps: what a lab engineer checks on a robot's own computer."""
+
+    def __init__(self, keep: int = 4096) -> None:
+        self.steps = 0
+        self.decide: deque[float] = deque(maxlen=keep)  # barrier, core step (Fig. 3's decide)
+        self.tell: deque[float] = deque(maxlen=keep)  # state published, command to the HAL
+
+    def add(self, decide: float, tell: float) -> None:
+        self.steps += 1
+        self.decide.append(decide)
+        self.tell.append(tell)
+
+    def summary(self) -> str:
+        if not self.steps:
+            return "no control steps"
+
+        def pct(xs: deque[float], q: float) -> float:
+            ordered = sorted(xs)
+            return ordered[min(len(ordered) - 1, int(q * len(ordered)))] * 1e6
+
+        return (
+            f"{self.steps} control steps; CPU per step (µs, p50 / p99 of the last "
+            f"{len(self.decide)}): decide {pct(self.decide, 0.5):.0f} / "
+            f"{pct(self.decide, 0.99):.0f}, tell {pct(self.tell, 0.5):.0f} / "
+            f"{pct(self.tell, 0.99):.0f}"
+        )
 
 
 class AgentCore:
@@ -238,6 +269,7 @@ class Agent:
             keys.all_states, self._on_state
         )
         self._steps = 0
+        self.cost = StepCost()
         self._entities = [
             session.declare_subscriber(keys.task, self._on_task),
             session.liveliness().declare_subscriber(keys.all_alive, self._on_alive),
@@ -324,11 +356,13 @@ class Agent:
 
     def step(self, frame: SensorFrame) -> None:
         """One control period: Fig. 3 (sense → decide → act → tell)."""
+        t0 = time.thread_time()
         with self._cond:
             if frame.lockstep:
                 self._await_lockstep_inputs(frame)
             task, cage = self.core.task_for(frame.task_seq if frame.lockstep else 0)
             state, command = self.core.step(frame, task, cage)
+        t1 = time.thread_time()
         if self.state_cells:
             self._publish_by_cell(state, frame.lockstep)
         else:
@@ -337,6 +371,7 @@ class Agent:
             self.hal.stop()
         else:
             self.hal.set_velocity(*command)
+        self.cost.add(t1 - t0, time.thread_time() - t1)
 
     def _publish_by_cell(self, state: RobotState, lockstep: bool) -> None:
         self._steps += 1
@@ -399,6 +434,7 @@ class Agent:
             )
 
     def close(self) -> None:
+        log.info("%s", self.cost.summary())
         self.hal.close()
         extra = [e for e in (self._state_pub, self._all_states) if e is not None]
         for entity in [*self._entities, *extra, *self._cell_subs]:

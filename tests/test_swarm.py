@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -58,6 +59,11 @@ def test_swarm_up_four_robots_carry_the_torus_to_a_waypoint(tmp_path):
     assert data["t_first_closure"] is not None and data["t_all_transport"] is not None
     assert "phase=" in out.stdout  # the live status table
     assert out.returncode == 0
+    # Each agent says, when it stops, what its control steps cost in CPU.
+    logs = sorted((tmp_path / "runs").glob("*/agent-*.log"))
+    assert len(logs) == 4
+    for log in logs:
+        assert re.search(r"\d+ control steps; CPU per step .* decide \d+ / \d+", log.read_text())
 
 
 def test_lockstep_runs_of_one_seed_give_the_same_result(swarm):
