@@ -33,9 +33,10 @@ DT = 0.05
 DECIDE = re.compile(r"CPU per step .*?decide (\d+) /")
 
 
-def realtime(n: int, seconds: float) -> dict[str, Any]:
+def realtime(n: int, seconds: float, responders: bool = False) -> dict[str, Any]:
     """N agent processes, the world (realtime) and the supervisor: the world's tracker-sample →
-    command latency and delivery, and CPU and memory per agent."""
+    command latency and delivery, and CPU and memory per agent. `responders`: the same pipeline's
+    floor, N processes that publish a state, hear everyone's and answer each frame at once."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     run = f"rt{n}"
     with tempfile.TemporaryDirectory() as folder:
@@ -48,10 +49,20 @@ def realtime(n: int, seconds: float) -> dict[str, Any]:
         world = group.start(
             "world", ["world", *common, "--clock", "realtime", "--latency-report", str(report)]
         )
-        group.start("supervisor", ["supervisor", *common, "--clock", "realtime"])
-        agents = [
-            group.start(f"agent{i}", ["agent", *common, "--key", f"r{i:03d}"]) for i in range(n)
-        ]
+        if responders:
+            agents = [
+                group.start(
+                    f"hal-{i}",
+                    ["responder", endpoint, run, f"r{i:03d}", "broadcast"],
+                    module="benchmarks.world",
+                )
+                for i in range(n)
+            ]
+        else:
+            group.start("supervisor", ["supervisor", *common, "--clock", "realtime"])
+            agents = [
+                group.start(f"agent{i}", ["agent", *common, "--key", f"r{i:03d}"]) for i in range(n)
+            ]
         cpu = cpu_cores([p.pid for p in agents], seconds=seconds + 3.0, delay=3.0)
         rss = rss_mb([p.pid for p in agents])
         world_cpu = cpu_cores([world.pid], seconds=1.0)
@@ -161,22 +172,44 @@ def main() -> None:
         )
         print(f"| {n} | {physics * 1e3:.2f} | {tracker * 1e3:.2f} | {laser * 1e3:.2f} |")
 
-    print("\n## Realtime control at 20 Hz: the project vs the raw-Zenoh floor\n")
+    print("\n## Realtime control at 20 Hz: the project vs the raw-Zenoh floors\n")
     print(
-        "| robots | floor p50 / p99 (ms) | floor delivery | project p50 / p99 (ms) | "
-        "project delivery | p99 ratio | CPU per agent | RSS per agent (MB) |"
+        "Floors: one-way state latency among N publishers (`benchmarks/floor.py`), and the "
+        "project's own pipeline (world → N processes that publish a state, hear everyone's and "
+        "answer each frame at once → world).\n"
+    )
+    print(
+        "| robots | one-way floor p50 / p99 (ms) | pipeline floor p50 / p99 (ms) | "
+        "project p50 / p99 (ms) | project delivery | p50 / p99 to the pipeline floor | "
+        "CPU per agent | RSS per agent (MB) |"
     )
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     out["realtime"] = []
     for n in (2,) if q else (4, 20, 40):
         seconds = 3.0 if q else 8.0
-        f, p = floor(n, 20.0, seconds), realtime(n, seconds)
-        ratio = (p["p99_ms"] / f["p99_ms"]) if p.get("p99_ms") and f.get("p99_ms") else None
-        out["realtime"].append({"n": n, "floor": f, "project": p, "p99_ratio": ratio})
+        f = floor(n, 20.0, seconds)
+        pipe = realtime(n, seconds, responders=True)
+        p = realtime(n, seconds)
+        ratio = _ratio(p.get("p99_ms"), f.get("p99_ms"))
+        pipe50 = _ratio(p.get("p50_ms"), pipe.get("p50_ms"))
+        pipe99 = _ratio(p.get("p99_ms"), pipe.get("p99_ms"))
+        out["realtime"].append(
+            {
+                "n": n,
+                "floor": f,
+                "pipeline_floor": pipe,
+                "project": p,
+                "p99_ratio": ratio,
+                "pipeline_p50_ratio": pipe50,
+                "pipeline_p99_ratio": pipe99,
+            }
+        )
         print(
-            f"| {n} | {f['p50_ms']:.1f} / {f['p99_ms']:.1f} | {f['delivery']:.3f} | "
+            f"| {n} | {f['p50_ms']:.1f} / {f['p99_ms']:.1f} | "
+            f"{_ms(pipe.get('p50_ms'))} / {_ms(pipe.get('p99_ms'))} | "
             f"{_ms(p.get('p50_ms'))} / {_ms(p.get('p99_ms'))} | {_f(p.get('delivery'))} | "
-            f"{_f(ratio, '×')} | {_f(p.get('cpu_per_agent'))} | {_f(p.get('rss_mb_per_agent'))} |"
+            f"{_f(pipe50, '×')} / {_f(pipe99, '×')} | {_f(p.get('cpu_per_agent'))} | "
+            f"{_f(p.get('rss_mb_per_agent'))} |"
         )
 
     print("\n## Lockstep and in-process (× real time, dt = 0.05 s)\n")
@@ -219,6 +252,10 @@ def main() -> None:
         )
     Path(args.json).write_text(json.dumps(out, indent=2))
     print(f"\nwritten: {args.json}")
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return a / b if a and b else None
 
 
 def _f(x: float | None, unit: str = "") -> str:
