@@ -17,3 +17,4 @@ run gain_surround 5,10,20
 run gain_transport 15,30,60
 run adjacent_rule same_sign,literal,tangent
 run pair_field_at neighbour,self
+"$swarm" experiment sweeps --out "$out"   # every sweep at a glance -> $out/sweeps.md

@@ -291,6 +291,14 @@ def _experiment(args: argparse.Namespace) -> int:
             scenario,
         )
         out = Path(args.out or Path("results") / f"sweep-{parameter}")
+    elif args.which == "sweeps":  # every sweep under --out at a glance
+        from swarm.behaviors import ControllerParams
+        from swarm.results import sweeps_summary
+
+        table = sweeps_summary(out, ControllerParams().as_dict())
+        (out / "sweeps.md").write_text(table)
+        print(table)
+        return 0
     else:  # report: tables and figures again from what the results file holds
         rows = ex.load_results(out / "results.jsonl")
         experiment = rows[0]["experiment"] if rows else ""
@@ -431,7 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_run)
 
     p = sub.add_parser("experiment", help="run the paper's experiments (E1-E3) as batches")
-    p.add_argument("which", choices=["table2", "table3", "sweep", "report"])
+    p.add_argument("which", choices=["table2", "table3", "sweep", "report", "sweeps"])
     p.add_argument("--out", help="results folder (default results/<experiment>)")
     p.add_argument("--workers", type=int, help="parallel trials (default: every core)")
     p.add_argument("--seed", type=int, default=1, help="base seed of the batch")

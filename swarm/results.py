@@ -141,6 +141,31 @@ def sweep_markdown(rows: list[Row], parameter: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def sweeps_summary(folder: Path, defaults: dict[str, Any]) -> str:
+    """E3 at a glance: one row per value of every sweep under FOLDER (`sweep-*/results.jsonl`),
+    pooled over its cells, marking the value `defaults` (the controller's) holds."""
+    lines = [
+        "| parameter | value | success | mean regressions per trial | median t success (s) "
+        "| overlap ticks | default |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for path in sorted(folder.glob("sweep-*/results.jsonl")):
+        parameter = path.parent.name.removeprefix("sweep-")
+        rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        values = list(dict.fromkeys(r["labels"][parameter] for r in rows))  # in run order
+        for value in values:
+            group = [r for r in rows if r["labels"][parameter] == value]
+            wins = sum(bool(r["success"]) for r in group)
+            regressions = statistics.fmean(r["mode_regressions"] or 0 for r in group)
+            default = "yes" if defaults.get(parameter) == value else ""
+            lines.append(
+                f"| `{parameter}` | {value} | {wins}/{len(group)} | {regressions:.1f} "
+                f"| {_median(group, 't_success')} | {sum(r['overlaps'] for r in group)} "
+                f"| {default} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
 # --- figures -------------------------------------------------------------------------------------
 
 

@@ -10,7 +10,7 @@ import time
 import pytest
 
 from swarm import experiments as ex
-from swarm.results import table2_markdown, wilson
+from swarm.results import sweeps_summary, table2_markdown, wilson
 
 
 def test_wilson_interval_matches_known_values():
@@ -116,3 +116,24 @@ def test_table3_smoke_writes_table_and_figures(tmp_path):
     assert "| linear | off | 1 |" in (out / "table.md").read_text()
     for fig in ("fig11_object_paths.png", "fig12_robot_paths.png"):
         assert (out / fig).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_sweeps_summary_pools_each_value_over_its_cells(tmp_path):
+    def row(value, n, success, regressions, t, overlaps=0):
+        return {
+            "labels": {"length_unit": value, "object": "torus", "n": n},
+            "success": success,
+            "mode_regressions": regressions,
+            "t_success": t if success else None,
+            "overlaps": overlaps,
+        }
+
+    rows = [row(0.4, 5, True, 10, 60.0), row(0.4, 12, True, 20, 70.0), row(0.8, 5, False, 4, 0.0)]
+    rows.append(row(0.8, 12, True, 6, 200.0, overlaps=3))
+    (tmp_path / "sweep-length_unit").mkdir()
+    (tmp_path / "sweep-length_unit" / "results.jsonl").write_text(
+        "".join(json.dumps(r) + "\n" for r in rows)
+    )
+    lines = sweeps_summary(tmp_path, {"length_unit": 0.4}).splitlines()
+    assert lines[2] == "| `length_unit` | 0.4 | 2/2 | 15.0 | 65.0 | 0 | yes |"
+    assert lines[3] == "| `length_unit` | 0.8 | 1/2 | 5.0 | 200.0 | 3 |  |"
