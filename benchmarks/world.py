@@ -75,20 +75,20 @@ def responder(endpoint: str, run: str, key: str, broadcast: str = "") -> int:
             heard[bus.Keys.robot_of(str(sample.key_expr))] = state.tick
             cond.notify_all()
 
-    entities = []
-    if broadcast:
-        entities = [
-            session.declare_subscriber(keys.all_states, on_state),
-            session.declare_publisher(
-                keys.state(key), congestion_control=zenoh.CongestionControl.BLOCK, express=True
-            ),
-        ]
+    states = session.declare_subscriber(keys.all_states, on_state) if broadcast else None
+    state_pub = (
+        session.declare_publisher(
+            keys.state(key), congestion_control=zenoh.CongestionControl.BLOCK, express=True
+        )
+        if broadcast
+        else None
+    )
     try:
         while not stop.is_set():
             frame = hal.wait_frame(0.5)
             if frame is None:
                 continue
-            if broadcast:
+            if state_pub is not None:
                 with cond:
                     cond.wait_for(partial(_all_heard, heard, frame.expect, frame.tick - 1), 2.0)
                 pose = frame.pose
@@ -105,11 +105,12 @@ def responder(endpoint: str, run: str, key: str, broadcast: str = "") -> int:
                     quorum=0,
                     closure=False,
                 )
-                entities[1].put(encode(state))
+                state_pub.put(encode(state))
             hal.set_velocity(0.0, 0.0)
     finally:
-        for entity in entities:
-            entity.undeclare()
+        for entity in (states, state_pub):
+            if entity is not None:
+                entity.undeclare()
         hal.close()
         bus.close_quietly(session)
     return 0

@@ -63,16 +63,12 @@ class StepCost:
     def summary(self) -> str:
         if not self.steps:
             return "no control steps"
-
-        def pct(xs: deque[float], q: float) -> float:
-            ordered = sorted(xs)
-            return ordered[min(len(ordered) - 1, int(q * len(ordered)))] * 1e6
-
+        decide = np.percentile(self.decide, [50, 99]) * 1e6
+        tell = np.percentile(self.tell, [50, 99]) * 1e6
         return (
             f"{self.steps} control steps; CPU per step (µs, p50 / p99 of the last "
-            f"{len(self.decide)}): decide {pct(self.decide, 0.5):.0f} / "
-            f"{pct(self.decide, 0.99):.0f}, tell {pct(self.tell, 0.5):.0f} / "
-            f"{pct(self.tell, 0.99):.0f}"
+            f"{len(self.decide)}): decide {decide[0]:.0f} / {decide[1]:.0f}, "
+            f"tell {tell[0]:.0f} / {tell[1]:.0f}"
         )
 
 
