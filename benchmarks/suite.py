@@ -23,7 +23,7 @@ from typing import Any
 from benchmarks.controller import time_step
 from benchmarks.floor import cpu_cores, rss_mb
 from benchmarks.floor import measure as floor
-from benchmarks.world import lockstep_rate, per_step_costs, tick_rate
+from benchmarks.world import lockstep_rate, per_step_costs, start_responders, tick_rate
 from swarm.inprocess import run_inprocess
 from swarm.launcher import ProcessGroup, free_port
 from swarm.scenario import Scenario
@@ -50,14 +50,7 @@ def realtime(n: int, seconds: float, responders: bool = False) -> dict[str, Any]
             "world", ["world", *common, "--clock", "realtime", "--latency-report", str(report)]
         )
         if responders:
-            agents = [
-                group.start(
-                    f"hal-{i}",
-                    ["responder", endpoint, run, f"r{i:03d}", "broadcast"],
-                    module="benchmarks.world",
-                )
-                for i in range(n)
-            ]
+            agents = start_responders(group, endpoint, run, n, broadcast=True)
         else:
             group.start("supervisor", ["supervisor", *common, "--clock", "realtime"])
             agents = [

@@ -12,6 +12,7 @@ waiting for them as an agent does (the floor of the project's lockstep). Prints 
 from __future__ import annotations
 
 import argparse
+import subprocess
 import sys
 import tempfile
 import threading
@@ -120,6 +121,20 @@ def _all_heard(heard: dict[str, int], expect: list[str], tick: int) -> bool:
     return all(heard.get(k, -1) >= tick for k in expect)
 
 
+def start_responders(
+    group: ProcessGroup, endpoint: str, run: str, n: int, broadcast: bool
+) -> list[subprocess.Popen[bytes]]:
+    """N `responder` processes, keyed as `swarm up` keys its robots (r000, r001, ...)."""
+    return [
+        group.start(
+            f"hal-{i}",
+            ["responder", endpoint, run, f"r{i:03d}", "broadcast" if broadcast else ""],
+            module="benchmarks.world",
+        )
+        for i in range(n)
+    ]
+
+
 def lockstep_rate(n: int, seconds: float, broadcast: bool = False) -> float:
     """Ticks per second of a lockstep world with n responders (`broadcast`: with the agents'
     all-to-all states and their barrier)."""
@@ -145,12 +160,7 @@ def lockstep_rate(n: int, seconds: float, broadcast: bool = False) -> float:
                 "WARNING",
             ],
         )
-        for i in range(n):
-            group.start(
-                f"hal-{i}",
-                ["responder", endpoint, run, f"r{i:03d}", "broadcast" if broadcast else ""],
-                module="benchmarks.world",
-            )
+        start_responders(group, endpoint, run, n, broadcast)
         try:
             return tick_rate(endpoint, run, seconds)
         finally:
