@@ -259,18 +259,46 @@ def _experiment(args: argparse.Namespace) -> int:
             raise ValueError(f"--set wants NAME=VALUE, got {item!r}")
         (scenario if name in scenario_fields else overrides)[name] = _value(text)
     parameter = None
+    kind = "sweep" if args.which == "ablation" else args.which
+    block = args.seeds or ex.DEFAULT_BLOCK.get(kind, "tuning")
+    seed = ex.seed_base(block)
+    rows = [r for r in (args.rows or "").split(",") if r]
     if args.which == "table2":
         sizes = [int(n) for n in args.sizes.split(",")] if args.sizes else None
         per_band = None
         if args.per_band is not None:
             per_band = {(o, b): args.per_band for o in objects for b in ("small", "large")}
         trials = ex.table2_trials(
-            objects, sizes, per_band, args.seed, args.duration or 600.0, overrides, scenario
+            objects,
+            sizes,
+            per_band,
+            seed,
+            args.duration or 600.0,
+            overrides,
+            scenario,
+            rows=rows or tuple(ex.SUPERVISOR_ROWS),
         )
     elif args.which == "table3":
         ff = (False, True) if args.ablation else (False,)
         trials = ex.table3_trials(
-            args.trials or 10, args.seed, ff, args.duration or 400.0, overrides, scenario
+            args.trials or 10,
+            seed,
+            ff,
+            args.duration or 400.0,
+            overrides,
+            scenario,
+            rows=rows or ("alone", "both"),
+        )
+    elif args.which == "ablation":
+        if overrides or scenario:
+            raise ValueError("ablation runs each deviation against the defaults: no --set")
+        deviations = [d for d in (args.deviations or "").split(",") if d]
+        trials = ex.ablation_trials(
+            objects,
+            args.per_band or 36,
+            seed,
+            args.duration or 600.0,
+            deviations or tuple(ex.DEVIATIONS),
         )
     elif args.which == "sweep":
         if not args.param or not args.values:
@@ -285,7 +313,7 @@ def _experiment(args: argparse.Namespace) -> int:
             objects,
             sizes,
             args.trials or 5,
-            args.seed,
+            seed,
             args.duration or 600.0,
             overrides,
             scenario,
@@ -316,7 +344,7 @@ def _experiment(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGINT, interrupt)
     try:
-        rows = ex.run_batch(trials, out, args.workers, progress=not args.no_progress)
+        rows = ex.run_batch(trials, out, args.workers, progress=not args.no_progress, seeds=block)
     except KeyboardInterrupt:
         print("interrupted: finished trials are kept; run the same command to resume")
         return 130
@@ -439,14 +467,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_run)
 
     p = sub.add_parser("experiment", help="run the paper's experiments (E1-E3) as batches")
-    p.add_argument("which", choices=["table2", "table3", "sweep", "report", "sweeps"])
+    p.add_argument("which", choices=["table2", "table3", "ablation", "sweep", "report", "sweeps"])
     p.add_argument("--out", help="results folder (default results/<experiment>)")
     p.add_argument("--workers", type=int, help="parallel trials (default: every core)")
-    p.add_argument("--seed", type=int, default=1, help="base seed of the batch")
+    p.add_argument(
+        "--seeds",
+        choices=["tuning", "evaluation"],
+        help="seed block (default: evaluation for table2 and table3, tuning for sweeps and the "
+        "ablation; the block is recorded in batches.jsonl)",
+    )
+    p.add_argument(
+        "--rows",
+        help="table2/table3: supervisor rows, of alone,governor,both (default: table2 all "
+        "three, table3 alone,both)",
+    )
+    p.add_argument("--deviations", help="ablation: which deviations (default: all)")
     p.add_argument("--duration", type=float, help="simulated timeout per trial (s)")
     p.add_argument("--objects", default="torus,L")
     p.add_argument("--sizes", help="table2: team sizes (default n_min..20); sweep: n_min,n_max,20")
-    p.add_argument("--per-band", type=int, help="table2: trials per band instead of the paper's")
+    p.add_argument(
+        "--per-band", type=int, help="table2: trials per band instead of the paper's; ablation: 36"
+    )
     p.add_argument("--trials", type=int, help="trials per cell (table3: 10, sweep: 5)")
     p.add_argument("--ablation", action="store_true", help="table3: also with ċ feed-forward")
     p.add_argument("--param", help="sweep: controller parameter")

@@ -84,65 +84,160 @@ def e1_scenario(
     )
 
 
+# Seed blocks: tuning and sweeps draw from one, the reported tables from the other, and no seed is
+# in both (trial seeds are the block's base + 1000 n + i, with n <= 100 and i < 1000, so they
+# stay below 200_000 above the base). Everything tuned before the blocks existed used base 1.
+SEED_BLOCKS = {"tuning": 1, "evaluation": 700_001}
+DEFAULT_BLOCK = {"table2": "evaluation", "table3": "evaluation", "sweep": "tuning"}
+
+# What the supervisor adds to the decentralized method, as Table II's rows (scenario keys).
+SUPERVISOR_ROWS: dict[str, dict[str, bool]] = {
+    "alone": {"reference_governor": False, "goal_correction": False},
+    "governor": {"reference_governor": True, "goal_correction": False},
+    "both": {"reference_governor": True, "goal_correction": True},
+}
+
+# Every deviation from the paper, ablated one at a time against the defaults: (controller
+# overrides, scenario overrides).
+DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "defaults": ({}, {}),
+    "gain_orbit=1": ({"gain_orbit": 1.0}, {}),  # the paper's K_T outside TRANSPORT
+    "gain_orbit_transport=0.35": ({"gain_orbit_transport": 0.35}, {}),  # = gain_orbit
+    "debounce_regress_ticks=3": ({"debounce_regress_ticks": 3}, {}),  # = debounce_ticks
+    "contact_guard=off": ({"contact_guard": False}, {}),
+    "reference_governor=off": ({}, {"reference_governor": False}),
+    "goal_correction=off": ({}, {"goal_correction": False}),
+}
+
+
+def seed_base(block: str) -> int:
+    """The first seed of a named block."""
+    try:
+        return SEED_BLOCKS[block]
+    except KeyError:
+        raise ValueError(f"unknown seed block {block!r}; known: {', '.join(SEED_BLOCKS)}") from None
+
+
+def _rows(rows: Iterable[str]) -> list[str]:
+    rows = list(rows)
+    unknown = [r for r in rows if r not in SUPERVISOR_ROWS]
+    if unknown:
+        raise ValueError(f"unknown supervisor rows {unknown}; known: {', '.join(SUPERVISOR_ROWS)}")
+    return rows
+
+
 def table2_trials(
     objects: Iterable[str] = ("torus", "L"),
     sizes: Iterable[int] | None = None,
     per_band: dict[tuple[str, str], int] | None = None,
-    seed: int = 1,
+    seed: int = SEED_BLOCKS["evaluation"],
     duration: float = 600.0,
     controller: dict[str, Any] | None = None,
     scenario: dict[str, Any] | None = None,
+    rows: Iterable[str] = tuple(SUPERVISOR_ROWS),
+    experiment: str = "table2",
 ) -> list[Trial]:
     """E1: n from n_min to 20, equal trials per n within a band, at least the paper's count per
-    band; starts, a 2 m waypoint and a 600 s timeout as in EXPERIMENTS.md."""
+    band; starts, a 2 m waypoint and a 600 s timeout as in EXPERIMENTS.md. Each supervisor row
+    runs the same seeds, so the rows differ by the supervisor alone."""
     per_band = per_band or PAPER_TRIALS
     trials = []
-    for obj in objects:
-        n_min, n_max = team_sizes(obj, controller)
-        ns = sorted(sizes) if sizes is not None else list(range(n_min, N_TOP + 1))
-        for band in ("small", "large"):
-            band_ns = [n for n in ns if (n <= n_max) == (band == "small")]
-            if not band_ns:
-                continue
-            per_n = math.ceil(per_band.get((obj, band), 1) / len(band_ns))
-            for n in band_ns:
-                for i in range(per_n):
-                    sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, controller, scenario)
-                    labels = {"object": obj, "n": n, "band": band}
-                    trials.append(Trial("table2", sc.as_dict(), labels))
+    for row in _rows(rows):
+        extra = {**SUPERVISOR_ROWS[row], **(scenario or {})}
+        for obj in objects:
+            n_min, n_max = team_sizes(obj, controller)
+            ns = sorted(sizes) if sizes is not None else list(range(n_min, N_TOP + 1))
+            for band in ("small", "large"):
+                band_ns = [n for n in ns if (n <= n_max) == (band == "small")]
+                if not band_ns:
+                    continue
+                per_n = math.ceil(per_band.get((obj, band), 1) / len(band_ns))
+                for n in band_ns:
+                    for i in range(per_n):
+                        sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, controller, extra)
+                        labels = {"supervisor": row, "object": obj, "n": n, "band": band}
+                        trials.append(Trial(experiment, sc.as_dict(), labels))
+    return trials
+
+
+def ablation_trials(
+    objects: Iterable[str] = ("torus", "L"),
+    per_band: int = 36,
+    seed: int = SEED_BLOCKS["tuning"],
+    duration: float = 600.0,
+    deviations: Iterable[str] = tuple(DEVIATIONS),
+) -> list[Trial]:
+    """Every deviation from the paper alone against the defaults, in Table II's setup: each
+    deviation runs the same seeds, `per_band` trials in each band of each object."""
+    trials = []
+    for name in deviations:
+        if name not in DEVIATIONS:
+            raise ValueError(f"unknown deviation {name!r}; known: {', '.join(DEVIATIONS)}")
+        controller, scenario = DEVIATIONS[name]
+        for t in table2_trials(
+            objects,
+            per_band={(o, b): per_band for o in objects for b in ("small", "large")},
+            seed=seed,
+            duration=duration,
+            controller=controller,
+            scenario=scenario,
+            rows=("both",),
+            experiment="ablation",
+        ):
+            labels = {"deviation": name, **{k: v for k, v in t.labels.items() if k != "supervisor"}}
+            trials.append(Trial("ablation", t.scenario, labels))
     return trials
 
 
 def table3_trials(
     trials: int = 10,
-    seed: int = 1,
+    seed: int = SEED_BLOCKS["evaluation"],
     feedforward: Iterable[bool] = (False,),
     duration: float = 400.0,
     controller: dict[str, Any] | None = None,
     scenario: dict[str, Any] | None = None,
+    rows: Iterable[str] = ("alone", "both"),
+    closures: Iterable[str] = ("global", "local"),
 ) -> list[Trial]:
-    """E2: four robots carry the torus along a 3 m line and a 3 m sinusoid at 0.05 m/s; the first
-    trial of each kind keeps its trace for Figs. 11 and 12."""
+    """E2: four robots carry the torus along a 3 m line and a 3 m sinusoid at 0.05 m/s, with
+    closure decided overhead (the paper's hardware runs: `global`) or by the robots (`local`);
+    the first trial of each kind keeps its trace for Figs. 11 and 12."""
     out = []
-    for ff in feedforward:
-        for kind in ("linear", "sinusoidal"):
-            for i in range(trials):
-                sc = _scenario(
-                    scenario,
-                    object="torus",
-                    robots=4,
-                    seed=seed + i,
-                    clock="lockstep",
-                    trajectory=kind,
-                    speed=0.05,
-                    length=3.0,
-                    amplitude=0.5,
-                    wavelength=3.0,
-                    duration=duration,
-                    controller={**(controller or {}), **({"feedforward": True} if ff else {})},
-                )
-                labels = {"trajectory": kind, "feedforward": ff}
-                out.append(Trial("table3", sc.as_dict(), labels, trace=i == 0))
+    for row in _rows(rows):
+        for closure in closures:
+            if closure not in ("global", "local"):
+                raise ValueError(f"closure is global or local, got {closure!r}")
+            for ff in feedforward:
+                for kind in ("linear", "sinusoidal"):
+                    for i in range(trials):
+                        sc = _scenario(
+                            {
+                                **SUPERVISOR_ROWS[row],
+                                "global_closure": closure == "global",
+                                **(scenario or {}),
+                            },
+                            object="torus",
+                            robots=4,
+                            seed=seed + i,
+                            clock="lockstep",
+                            trajectory=kind,
+                            speed=0.05,
+                            length=3.0,
+                            amplitude=0.5,
+                            wavelength=3.0,
+                            duration=duration,
+                            controller={
+                                **(controller or {}),
+                                **({"feedforward": True} if ff else {}),
+                            },
+                        )
+                        labels = {
+                            "supervisor": row,
+                            "closure": closure,
+                            "trajectory": kind,
+                            "feedforward": ff,
+                        }
+                        out.append(Trial("table3", sc.as_dict(), labels, trace=i == 0))
     return out
 
 
@@ -152,22 +247,22 @@ def sweep_trials(
     objects: Iterable[str] = ("torus", "L"),
     sizes: Iterable[str | int] = ("n_min", "n_max", N_TOP),
     trials: int = 5,
-    seed: int = 1,
+    seed: int = SEED_BLOCKS["tuning"],
     duration: float = 600.0,
-    base: dict[str, Any] | None = None,
+    controller: dict[str, Any] | None = None,
     scenario: dict[str, Any] | None = None,
 ) -> list[Trial]:
     """E3: Table II's setup at a few team sizes for each value of one controller parameter."""
     out = []
     for value in values:
-        controller = {**(base or {}), parameter: value}
+        params = {**(controller or {}), parameter: value}
         for obj in objects:
-            n_min, n_max = team_sizes(obj, controller)
+            n_min, n_max = team_sizes(obj, params)
             named = {"n_min": n_min, "n_max": n_max}
             ns = sorted({named[s] if isinstance(s, str) else int(s) for s in sizes})
             for n in ns:
                 for i in range(trials):
-                    sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, controller, scenario)
+                    sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, params, scenario)
                     labels = {parameter: value, "object": obj, "n": n}
                     out.append(Trial(f"sweep-{parameter}", sc.as_dict(), labels))
     return out
@@ -247,6 +342,7 @@ def run_batch(
     folder: Path,
     workers: int | None = None,
     progress: bool = True,
+    seeds: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run every trial not yet in FOLDER/results.jsonl, `workers` at a time; returns all rows.
 
@@ -301,6 +397,8 @@ def run_batch(
             "ran": len(todo) - failures,
             "crashed": failures,
             "workers": workers,
+            "seeds": seeds,  # the seed block (SEED_BLOCKS) the trials drew from
+            "seed_base": SEED_BLOCKS.get(seeds or ""),
             "wall_time": time.monotonic() - t0,
             "machine": where,
         },

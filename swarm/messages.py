@@ -212,7 +212,27 @@ class RobotTruth(Message, frozen=True):
     w: Speed
 
 
+class TrackedPose(Message, frozen=True):
+    """One robot as the overhead tracker sees it (axle centre, heading), with its noise."""
+
+    key: RobotKey
+    x: Coordinate
+    y: Coordinate
+    theta: Angle
+
+
+class TrackerView(Message, frozen=True):
+    """What the overhead tracker shows of the floor at one instant: the only view the
+    supervisor acts on (the exact poses beside it in `WorldTruth` are the judge's)."""
+
+    object: Pose2D  # the object's reference point, as tracked
+    robots: list[TrackedPose] = []
+
+
 class WorldTruth(Message, frozen=True):
+    """The floor's exact state, for the judge and displays, and the tracker's view of it for the
+    supervisor. With real robots (swarm/tracker.py) both come from motion capture."""
+
     tick: Count
     stamp: Time
     clock: Literal["realtime", "lockstep"]
@@ -224,6 +244,7 @@ class WorldTruth(Message, frozen=True):
     rejected: dict[str, Count] = {}  # malformed messages dropped, per reason
     dropped_robots: list[RobotKey] = []  # lockstep robots dropped for not answering
     epoch: str = ""  # one per world process: a change means the world server restarted
+    tracker: TrackerView | None = None  # None: no tracker view, the supervisor cannot act
 
 
 class WorldInfo(Message, frozen=True):

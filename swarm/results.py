@@ -1,17 +1,17 @@
 """Tables and figures from a batch's results file: Table II and III in the paper's format, with
-Wilson intervals, and the figures (success vs team size, Fig. 11 paths, Fig. 12 robot paths)."""
+Wilson intervals and Fisher's exact test against the paper's counts, the ablation of every
+deviation, and the figures (success vs team size, Fig. 11 paths, Fig. 12 robot paths)."""
 
 from __future__ import annotations
 
 import itertools
 import json
+import math
 import statistics
 from collections import defaultdict
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
-
-from scipy.stats import binomtest
 
 Row = dict[str, Any]
 
@@ -21,30 +21,76 @@ PAPER_TABLE2 = {
     ("L", "small"): 1.00,
     ("L", "large"): 0.95,
 }
+# The paper's trial counts per band (EXPERIMENTS.md, E1); its successes are rate × trials.
+PAPER_TRIALS = {
+    ("torus", "small"): 63,
+    ("torus", "large"): 40,
+    ("L", "small"): 70,
+    ("L", "large"): 80,
+}
 PAPER_TABLE3 = {"linear": 0.33, "sinusoidal": 0.38}
 MODE_COLOURS = {0: "#9e9e9e", 1: "#1f77b4", 2: "#2ca02c", -1: "#d62728"}
 MODE_NAMES = {0: "APPROACH", 1: "SURROUND", 2: "TRANSPORT"}
+ROW_ORDER = {"alone": 0, "governor": 1, "both": 2}
+ROW_NAMES = {
+    "alone": "method alone",
+    "governor": "+ governor",
+    "both": "+ governor + goal correction",
+}
+Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile
 
 
 def wilson(successes: int, trials: int) -> tuple[float, float]:
     """95 % Wilson score interval of a success rate."""
     if trials == 0:
         return (0.0, 1.0)
-    ci = binomtest(successes, trials).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(ci.low), float(ci.high)
+    p, n, z2 = successes / trials, trials, Z95**2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, min(p, centre - half)), min(1.0, max(p, centre + half))
+
+
+def fisher_exact(a: int, n_a: int, b: int, n_b: int) -> float:
+    """Two-sided Fisher's exact p for successes a of n_a against b of n_b: the probability,
+    given the margins, of a table at most as likely as the one seen."""
+    k, n = a + b, n_a + n_b
+
+    def prob(x: int) -> float:
+        return math.comb(n_a, x) * math.comb(n_b, k - x) / math.comb(n, k)
+
+    seen = prob(a)
+    lo, hi = max(0, k - n_b), min(k, n_a)
+    return min(1.0, sum(p for x in range(lo, hi + 1) if (p := prob(x)) <= seen * (1 + 1e-7)))
+
+
+def paper_successes(obj: str, band: str) -> tuple[int, int] | None:
+    """The paper's (successes, trials) in a band of Table II, or None for our own objects."""
+    if (obj, band) not in PAPER_TRIALS:
+        return None
+    n = PAPER_TRIALS[(obj, band)]
+    return round(PAPER_TABLE2[(obj, band)] * n), n
+
+
+def _values(rows: Iterable[Row], key: str) -> list[Any]:
+    return [r[key] for r in rows if r.get(key) is not None]
 
 
 def _median(rows: Iterable[Row], key: str) -> str:
-    vals = [r[key] for r in rows if r.get(key) is not None]
+    vals = _values(rows, key)
     return f"{statistics.median(vals):.1f}" if vals else "–"
 
 
 def _mean_sd(rows: Iterable[Row], key: str, digits: int = 3) -> str:
-    vals = [r[key] for r in rows if r.get(key) is not None]
+    vals = _values(rows, key)
     if not vals:
         return "–"
     sd = statistics.stdev(vals) if len(vals) > 1 else 0.0
     return f"{statistics.fmean(vals):.{digits}f} ± {sd:.{digits}f}"
+
+
+def _max(rows: Iterable[Row], key: str, digits: int = 2) -> str:
+    vals = _values(rows, key)
+    return f"{max(vals):.{digits}f}" if vals else "–"
 
 
 def _group(rows: Iterable[Row], key: Callable[[Row], Any]) -> dict[Any, list[Row]]:
@@ -59,67 +105,137 @@ def _object_order(obj: str) -> tuple[int, str]:
     return ({"torus": 0, "L": 1}.get(obj, 2), obj)
 
 
+def _row_of(r: Row) -> str:
+    """A trial's supervisor row; batches from before the rows existed ran with both."""
+    return r["labels"].get("supervisor", "both")
+
+
 def _rate(rows: list[Row]) -> str:
     k, n = sum(bool(r["success"]) for r in rows), len(rows)
     lo, hi = wilson(k, n)
     return f"{k}/{n} | {100 * k / n:.0f} % | {100 * lo:.0f}–{100 * hi:.0f} %"
 
 
+def _cage_cells(rows: list[Row]) -> str:
+    """Regressions (median, mean), overlaps, lost, escapes and how far (max) for a group."""
+    escaped_trials = sum(1 for r in rows if (r.get("escapes") or 0) > 0)
+    return (
+        f"{_median(rows, 'mode_regressions')} ({_mean_sd(rows, 'mode_regressions', 1)}) "
+        f"| {sum(r['overlaps'] for r in rows)} | {sum(bool(r['escaped']) for r in rows)} "
+        f"| {escaped_trials} | {_max(rows, 'max_escape')}"
+    )
+
+
 def table2_markdown(rows: list[Row]) -> str:
-    """Table II: success per object and band (n ≤ n_max, n > n_max), plus a per-n breakdown."""
+    """Table II: success per object, band (n ≤ n_max, n > n_max) and supervisor row, beside the
+    paper with Fisher's exact p, plus a per-n breakdown."""
     lines = [
-        "| object | band | n | trials | success | rate | Wilson 95 % | paper | t closure (s) "
-        "| t all TRANSPORT (s) | t success (s) | regressions | overlap ticks | escapes |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| object | band | n | supervisor | trials | success | rate | Wilson 95 % | paper "
+        "| Fisher p | t closure (s) | t success (s) | regressions: median (mean ± sd) "
+        "| overlap ticks | lost | trials with escapes | max escape (m) | goal corrections |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (obj, band), group in sorted(
-        _group(rows, lambda r: (r["labels"]["object"], r["labels"]["band"])).items(),
-        key=lambda item: (_object_order(item[0][0]), item[0][1] != "small"),
+    key = lambda r: (r["labels"]["object"], r["labels"]["band"], _row_of(r))  # noqa: E731
+    for (obj, band, sup), group in sorted(
+        _group(rows, key).items(),
+        key=lambda item: (
+            _object_order(item[0][0]),
+            item[0][1] != "small",
+            ROW_ORDER.get(item[0][2], 9),
+        ),
     ):
         ns = sorted({r["labels"]["n"] for r in group})
         label = "n ≤ n_max" if band == "small" else "n > n_max"
-        paper = PAPER_TABLE2.get((obj, band))
+        paper = paper_successes(obj, band)
+        k = sum(bool(r["success"]) for r in group)
+        fisher = "–" if paper is None else f"{fisher_exact(k, len(group), *paper):.2g}"
         lines.append(
-            f"| {obj} | {label} | {ns[0]}–{ns[-1]} | {len(group)} "
-            f"| {_rate(group)} | {'–' if paper is None else f'{100 * paper:.0f} %'} "
-            f"| {_median(group, 't_first_closure')} | {_median(group, 't_all_transport')} "
-            f"| {_median(group, 't_success')} | {_mean_sd(group, 'mode_regressions', 1)} "
-            f"| {sum(r['overlaps'] for r in group)} | {sum(bool(r['escaped']) for r in group)} |"
+            f"| {obj} | {label} | {ns[0]}–{ns[-1]} | {ROW_NAMES.get(sup, sup)} | {len(group)} "
+            f"| {_rate(group)} "
+            f"| {'–' if paper is None else f'{100 * paper[0] / paper[1]:.0f} % of {paper[1]}'} "
+            f"| {fisher} | {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
+            f"| {_cage_cells(group)} | {sum(r.get('goal_corrections') or 0 for r in group)} |"
         )
     lines += [
         "",
         "Per team size (medians over the trials; times in simulated seconds from the start):",
         "",
-        "| object | n | trials | success | rate | Wilson 95 % | t closure | t success |",
-        "|---|---|---|---|---|---|---|---|",
+        "| object | n | supervisor | trials | success | rate | Wilson 95 % | t closure "
+        "| t success | regressions (median) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for (obj, n), group in sorted(
-        _group(rows, lambda r: (r["labels"]["object"], r["labels"]["n"])).items(),
-        key=lambda item: (_object_order(item[0][0]), item[0][1]),
+    key = lambda r: (r["labels"]["object"], r["labels"]["n"], _row_of(r))  # noqa: E731
+    for (obj, n, sup), group in sorted(
+        _group(rows, key).items(),
+        key=lambda item: (_object_order(item[0][0]), item[0][1], ROW_ORDER.get(item[0][2], 9)),
     ):
         lines.append(
-            f"| {obj} | {n} | {len(group)} | {_rate(group)} "
-            f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} |"
+            f"| {obj} | {n} | {ROW_NAMES.get(sup, sup)} | {len(group)} | {_rate(group)} "
+            f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
+            f"| {_median(group, 'mode_regressions')} |"
         )
     return "\n".join(lines) + "\n"
 
 
 def table3_markdown(rows: list[Row]) -> str:
-    """Table III: four robots on the torus along two trajectories; errors over TRANSPORT."""
+    """Table III: four robots on the torus along two trajectories, by supervisor row and closure
+    rule: errors against the time-based (nominal) reference beside those against the reference
+    as the governor held it, and the time to the goal against the nominal time."""
     lines = [
-        "| trajectory | ċ feed-forward | trials | success | rate | Wilson 95 % | MSE (m²) "
-        "| RMSE (m) | mean error (m) | cross-track RMS (m) | t closure (s) | t success (s) "
-        "| paper 'MSE (m)' |",
+        "| trajectory | supervisor | closure | ċ feed-forward | trials | success | rate "
+        "| Wilson 95 % | RMSE nominal (m) | RMSE held (m) | paper 'MSE (m)' | cross-track RMS (m) "
+        "| time to goal (s) | nominal time (s) | t closure (s) | regressions: median (mean ± sd) "
+        "| overlap ticks | lost | trials with escapes | max escape (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+
+    def key(r: Row) -> tuple[Any, ...]:
+        lab = r["labels"]
+        return (
+            lab["trajectory"],
+            ROW_ORDER.get(_row_of(r), 9),
+            _row_of(r),
+            lab.get("closure", "global" if r["scenario"].get("global_closure") else "local"),
+            lab.get("feedforward", False),
+        )
+
+    for (kind, _, sup, closure, ff), group in sorted(_group(rows, key).items()):
+        lines.append(
+            f"| {kind} | {ROW_NAMES.get(sup, sup)} | {closure} | {'on' if ff else 'off'} "
+            f"| {len(group)} | {_rate(group)} "
+            f"| {_mean_sd(group, 'rmse_nominal')} | {_mean_sd(group, 'rmse')} "
+            f"| {PAPER_TABLE3.get(kind, '–')} | {_mean_sd(group, 'crosstrack_rms')} "
+            f"| {_median(group, 't_goal')} | {_median(group, 't_goal_nominal')} "
+            f"| {_median(group, 't_first_closure')} | {_cage_cells(group)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def ablation_markdown(rows: list[Row]) -> str:
+    """Every deviation from the paper against the defaults, per object, on the same seeds."""
+    lines = [
+        "| deviation | object | trials | success | rate | Wilson 95 % | Fisher p vs defaults "
+        "| t success (s) | regressions: median (mean ± sd) | overlap ticks | lost "
+        "| trials with escapes | max escape (m) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    key = lambda r: (r["labels"]["trajectory"], r["labels"].get("feedforward", False))  # noqa: E731
-    for (kind, ff), group in sorted(_group(rows, key).items()):
+    groups = _group(rows, lambda r: (r["labels"]["deviation"], r["labels"]["object"]))
+    order = list(dict.fromkeys(r["labels"]["deviation"] for r in rows))
+    if "defaults" in order:
+        order.remove("defaults")
+        order.insert(0, "defaults")
+    for (dev, obj), group in sorted(
+        groups.items(), key=lambda item: (_object_order(item[0][1]), order.index(item[0][0]))
+    ):
+        base = groups.get(("defaults", obj))
+        k = sum(bool(r["success"]) for r in group)
+        fisher = "–"
+        if base is not None and dev != "defaults":
+            kb = sum(bool(r["success"]) for r in base)
+            fisher = f"{fisher_exact(k, len(group), kb, len(base)):.2g}"
         lines.append(
-            f"| {kind} | {'on' if ff else 'off'} | {len(group)} | {_rate(group)} "
-            f"| {_mean_sd(group, 'mse', 4)} | {_mean_sd(group, 'rmse')} "
-            f"| {_mean_sd(group, 'mean_error')} | {_mean_sd(group, 'crosstrack_rms')} "
-            f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
-            f"| {PAPER_TABLE3.get(kind, '–')} |"
+            f"| {dev} | {obj} | {len(group)} | {_rate(group)} | {fisher} "
+            f"| {_median(group, 't_success')} | {_cage_cells(group)} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -184,7 +300,11 @@ def plot_success_vs_n(rows: list[Row], path: Path) -> None:
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
-    for obj, group in sorted(_group(rows, lambda r: r["labels"]["object"]).items()):
+    colours = {}
+    groups = _group(rows, lambda r: (r["labels"]["object"], _row_of(r)))
+    for (obj, sup), group in sorted(
+        groups.items(), key=lambda item: (_object_order(item[0][0]), ROW_ORDER.get(item[0][1], 9))
+    ):
         by_n = sorted(_group(group, lambda r: r["labels"]["n"]).items())
         ns = [n for n, _ in by_n]
         k = [sum(bool(r["success"]) for r in g) for _, g in by_n]
@@ -195,8 +315,20 @@ def plot_success_vs_n(rows: list[Row], path: Path) -> None:
             [r - lo for r, (lo, _) in zip(rate, ci, strict=True)],
             [hi - r for r, (_, hi) in zip(rate, ci, strict=True)],
         ]
-        line = ax.errorbar(ns, rate, yerr=err, marker="o", capsize=3, label=obj)
-        ax.axvline(team_sizes(obj)[1] + 0.5, color=line[0].get_color(), ls=":", lw=1)
+        style = {"alone": "-", "governor": "--", "both": ":"}.get(sup, "-")
+        line = ax.errorbar(
+            ns,
+            rate,
+            yerr=err,
+            marker="o",
+            capsize=3,
+            ls=style,
+            color=colours.get(obj),
+            label=f"{obj}, {ROW_NAMES.get(sup, sup)}",
+        )
+        if obj not in colours:
+            colours[obj] = line[0].get_color()
+            ax.axvline(team_sizes(obj)[1] + 0.5, color=colours[obj], ls=":", lw=1)
     ax.set_xlabel("team size n (dotted: n_max)")
     ax.set_ylabel("success rate (95 % Wilson)")
     ax.set_ylim(-0.05, 1.05)
@@ -268,18 +400,32 @@ def write_outputs(
 ) -> list[Path]:
     """The table (table.md) and figures of a batch, in FOLDER; returns what was written."""
     written = []
-    if experiment == "table2":
+    if experiment == "ablation":
+        (folder / "table.md").write_text(ablation_markdown(rows))
+        written.append(folder / "table.md")
+    elif experiment == "table2":
         (folder / "table.md").write_text(table2_markdown(rows))
         plot_success_vs_n(rows, folder / "success_vs_n.png")
         written += [folder / "table.md", folder / "success_vs_n.png"]
     elif experiment == "table3":
         (folder / "table.md").write_text(table3_markdown(rows))
         written.append(folder / "table.md")
-        traces = {}
+        # One trace per trajectory for the figures: the method alone with local closure, if run.
+        best: dict[str, tuple[tuple[int, int, int], Path]] = {}
         for r in rows:
             trace_path = folder / "traces" / f"{r['id']}.json"
-            if trace_path.exists() and not r["labels"].get("feedforward"):
-                traces[r["labels"]["trajectory"]] = load_trace(trace_path)
+            if not trace_path.exists():
+                continue
+            labels = r["labels"]
+            rank = (
+                ROW_ORDER.get(_row_of(r), 9),
+                labels.get("closure", "local") != "local",
+                bool(labels.get("feedforward")),
+            )
+            kind = labels["trajectory"]
+            if kind not in best or rank < best[kind][0]:
+                best[kind] = (rank, trace_path)
+        traces = {kind: load_trace(path) for kind, (_, path) in best.items()}
         if traces:
             plot_object_paths(traces, folder / "fig11_object_paths.png")
             written.append(folder / "fig11_object_paths.png")

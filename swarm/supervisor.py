@@ -15,7 +15,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import msgspec
@@ -24,6 +24,7 @@ import zenoh
 
 from swarm import bus
 from swarm.behaviors import Cage, Mode
+from swarm.judge import Judge, Metrics
 from swarm.messages import (
     ObjectSpec,
     RobotState,
@@ -31,16 +32,18 @@ from swarm.messages import (
     SupervisorControl,
     Task,
     TaskStatus,
+    TrackerView,
     Trajectory,
     WorldTruth,
     encode,
 )
-from swarm.trajectory import crosstrack_distance, final_point, reference
+from swarm.streams import Streams
+from swarm.trajectory import final_point, reference
 
 log = logging.getLogger("swarm.supervisor")
 
-SUCCESS_HOLD_S = 2.0
 DEFAULT_GOVERNOR = (0.6, 0.4, 10.0)  # hold above 0.6 r_cage, resume below 0.4 r_cage or after 10 s
+POSE_SOURCE = "tracker"  # what the supervisor's decisions read (the run report says so)
 
 
 @dataclass(frozen=True)
@@ -49,55 +52,27 @@ class GoalCorrection:
 
     A cage only bounds the object: the L's reference point can rest up to ≈ 0.4 m off the cage
     centre towards its hypotenuse, farther than the success radius eps + l. Once the reference has
-    reached the goal and the object has been still for `still_s`, the supervisor moves the
-    robots' reference to goal + offset, offset += gain·(goal − object), |offset| ≤ limit·r_cage,
-    at most every `period_s`. Success and errors are still judged against the nominal goal.
+    reached the goal and the tracked object has been still for `still_s`, the supervisor moves
+    the robots' reference to goal + offset, offset += gain·(goal − object), |offset| ≤
+    limit·r_cage, at most every `period_s`. The tracker is noisy, so the object's position is the
+    mean of the window, and "still" means its first and last second's means lie within `still_m`
+    and its samples within `spread_m` RMS of the mean (the simulated tracker's 2.5 cm per axis
+    alone give 3.5 cm).
+    Success and errors are still judged against the nominal goal.
     """
 
     gain: float = 1.0
     limit: float = 0.35
     still_s: float = 3.0
     still_m: float = 0.02
+    spread_m: float = 0.045
     period_s: float = 8.0
 
 
-@dataclass
-class Metrics:
-    """What the run report collects over a run."""
-
-    errors: list[float] = field(default_factory=list)
-    crosstrack: list[float] = field(default_factory=list)
-    overlap_ticks: int = 0
-    max_overlaps: int = 0
-    min_robot_gap: float = math.inf
-    mode_regressions: int = 0
-    t_first_closure: float | None = None
-    t_all_transport: float | None = None
-    t_success: float | None = None
-    escaped: bool = False
-
-    def summary(self) -> dict[str, Any]:
-        e = np.asarray(self.errors)
-        ct = np.asarray(self.crosstrack)
-        return {
-            "t_first_closure": self.t_first_closure,
-            "t_all_transport": self.t_all_transport,
-            "t_success": self.t_success,
-            "escaped": self.escaped,
-            "mse": float(np.mean(e**2)) if len(e) else None,
-            "rmse": float(np.sqrt(np.mean(e**2))) if len(e) else None,
-            "mean_error": float(np.mean(e)) if len(e) else None,
-            "crosstrack_rms": float(np.sqrt(np.mean(ct**2))) if len(ct) else None,
-            "overlaps": self.overlap_ticks,
-            "max_simultaneous_overlaps": self.max_overlaps,
-            "min_robot_gap": None if math.isinf(self.min_robot_gap) else self.min_robot_gap,
-            "mode_regressions": self.mode_regressions,
-        }
-
-
 class SupervisorCore:
-    """The supervisor's decisions without I/O: the task in force and its changes, the verdict and
-    the run's metrics, from the tracker's truth and the robots' published states.
+    """The supervisor's decisions without I/O: the task in force and its changes, from the
+    tracker's view of the floor and the robots' published states; beside it the `Judge`, which
+    alone reads the truth.
 
     `Supervisor` feeds it from the bus; the in-process runner feeds it directly. Task changes go
     out through `_announce`.
@@ -125,7 +100,7 @@ class SupervisorCore:
         self.corrections = 0
         self.global_closure_mode = global_closure
         # Robustness measure (named, switchable, reported): a reference governor that holds c(t)
-        # while the object lags it by more than governor[0]·r_cage, resuming below
+        # while the tracked object lags it by more than governor[0]·r_cage, resuming below
         # governor[1]·r_cage or after governor[2] s on hold (a concave object may rest off-centre
         # in its cage for good), so a cage that regressed to SURROUND is not left behind by a
         # reference that kept running.
@@ -140,16 +115,23 @@ class SupervisorCore:
             flag="start" if autostart else "idle",
             global_closure=False if global_closure else None,
         )
-        self.metrics = Metrics()
+        self.judge_ = Judge(cage, offset, duration)
         self.phase = "idle" if not autostart else "approach"
+        self.reason = ""
         self.t_start: float | None = None
+        self.t_end: float | None = None
         self.now = 0.0
-        self._near_goal_since: float | None = None
-        self._last_mode: dict[str, int] = {}
         self._wall_start = time.monotonic()
         self.done = threading.Event()
         self.last_truth: WorldTruth | None = None
+        self.tracked_error: float | None = None  # the tracked object's distance from c(t)
+        self._tracked_sq = (0, 0.0)  # ticks and sum of squared tracked errors
+        self.no_view = 0  # ticks without a tracker view: nothing decided on them
         self.trace: list[dict[str, Any]] | None = [] if trace else None
+
+    @property
+    def metrics(self) -> Metrics:
+        return self.judge_.metrics
 
     def _announce(self, task: Task) -> None:
         """A new task is in force (the bus node broadcasts it)."""
@@ -189,7 +171,7 @@ class SupervisorCore:
             if self._nominal is not None:  # a corrected end of the old path: judge the new one
                 self._nominal, self._goal_offset = None, np.zeros(2)
             changes["trajectory"] = traj = new
-            self._near_goal_since = None
+            self.judge_.reset_goal()
         if msg.flag == "hold" and traj.held_since is None:
             changes["trajectory"] = msgspec.structs.replace(traj, held_since=self.now)
             changes["flag"] = "hold"
@@ -207,45 +189,45 @@ class SupervisorCore:
         if changes:
             self._broadcast(**changes)
 
-    # --- judging -----------------------------------------------------------------------------
+    # --- one tick ----------------------------------------------------------------------------
 
     def judge(self, truth: WorldTruth, used: dict[str, RobotState]) -> None:
-        """One tick of the overhead view, with the robots' states to judge it by."""
+        """One tick of the floor, with the robots' states of the previous tick: the judge
+        measures the truth, the supervisor decides from `truth.tracker` alone."""
         self.now = truth.stamp
         self.last_truth = truth
         if self.trace is not None and not self.done.is_set():
             self._record(truth, used)
-        m = self.metrics
-        if truth.overlaps:
-            m.overlap_ticks += 1
-            m.max_overlaps = max(m.max_overlaps, truth.overlaps)
-        if len(truth.robots) >= 2:
-            m.min_robot_gap = min(m.min_robot_gap, truth.min_robot_gap)
+        self.judge_.measure(truth, used)
         if self.phase in ("idle", "success", "failure", "aborted"):
             return
         if self.t_start is None:
             self.t_start = truth.stamp
         elapsed = truth.stamp - self.t_start
+        if truth.tracker is None:
+            self.no_view += 1
+            if self.no_view == 1:
+                log.warning("the truth of tick %d carries no tracker view: no decision", truth.tick)
+        else:
+            self._decide(truth.tracker, used)
+        verdict = self.judge_.judge(truth, used, self._nominal or self.task.trajectory, elapsed)
+        if verdict is not None:
+            self._finish(verdict.phase, verdict.reason)
+
+    def _decide(self, view: TrackerView, used: dict[str, RobotState]) -> None:
+        """Everything the supervisor does, from the tracker's view: closure from overhead,
+        anchoring c(t), the governor, the goal correction, the phase shown."""
         modes = [s.mode for s in used.values()]
-        closures = [s.closure for s in used.values()]
-        for robot, s in used.items():
-            if self._last_mode.get(robot) == Mode.TRANSPORT and s.mode == Mode.SURROUND:
-                m.mode_regressions += 1
-            self._last_mode[robot] = s.mode
-        obj = np.array([truth.object.x, truth.object.y])
-        if m.t_first_closure is None and any(closures):
-            m.t_first_closure = elapsed
-        if modes and all(mo == Mode.TRANSPORT for mo in modes) and m.t_all_transport is None:
-            m.t_all_transport = elapsed
+        obj = np.array([view.object.x, view.object.y])
         if self.global_closure_mode:
-            closed = self._global_closure(truth)
+            closed = self._global_closure(view)
             if closed != self.task.global_closure:
                 self._broadcast(global_closure=closed)
         traj = self.task.trajectory
         if traj.origin is None and any(mo == Mode.TRANSPORT for mo in modes):
             self._broadcast(
                 trajectory=msgspec.structs.replace(
-                    traj, origin=(float(obj[0]), float(obj[1])), t0=truth.stamp, goal=traj.goal
+                    traj, origin=(float(obj[0]), float(obj[1])), t0=self.now, goal=traj.goal
                 )
             )
             traj = self.task.trajectory
@@ -258,37 +240,20 @@ class SupervisorCore:
             if any(mo == Mode.SURROUND for mo in modes)
             else "approach"
         )
-        if traj.origin is not None:
-            nominal = self._nominal or traj  # what errors and success are judged against
-            c, _ = reference(nominal, truth.stamp)
-            assert c is not None
-            err = float(np.hypot(*(obj - c)))
-            m.errors.append(err)
-            if self.governor is not None:
-                c_robots, _ = reference(traj, truth.stamp)
-                assert c_robots is not None
-                self._govern(float(np.hypot(*(obj - c_robots))), traj)
-                traj = self.task.trajectory
-            m.crosstrack.append(crosstrack_distance(nominal, obj))
-            if err > 2 * self.cage.radius + 0.5:
-                m.escaped = True
-                self._finish("failure", f"object escaped the cage (error {err:.2f} m)")
-                return
-            goal = final_point(nominal)
-            assert goal is not None
-            at_goal = float(np.hypot(*(obj - goal))) <= self.cage.eps + self.offset
-            if at_goal:
-                self._near_goal_since = self._near_goal_since or truth.stamp
-                if truth.stamp - self._near_goal_since >= SUCCESS_HOLD_S:
-                    m.t_success = elapsed
-                    self._finish("success", "object held at the goal")
-                    return
-            else:
-                self._near_goal_since = None
-                if self.goal_correction is not None:
-                    self._correct_goal(obj, goal, nominal, truth.stamp)
-        if elapsed > self.duration:
-            self._finish("failure", f"timeout after {self.duration:.0f} s")
+        if traj.origin is None:
+            return
+        nominal = self._nominal or traj
+        c, _ = reference(nominal, self.now)
+        assert c is not None
+        self.tracked_error = float(np.hypot(*(obj - c)))
+        n, sq = self._tracked_sq
+        self._tracked_sq = (n + 1, sq + self.tracked_error**2)
+        if self.governor is not None:
+            c_robots, _ = reference(traj, self.now)
+            assert c_robots is not None
+            self._govern(float(np.hypot(*(obj - c_robots))), traj)
+        if self.goal_correction is not None:
+            self._correct_goal(obj, nominal, self.now)
 
     def _record(self, truth: WorldTruth, used: dict[str, RobotState]) -> None:
         """One row of the trace: object, the nominal reference and the one the robots follow
@@ -310,12 +275,12 @@ class SupervisorCore:
             }
         )
 
-    def _correct_goal(
-        self, obj: np.ndarray, goal: np.ndarray, nominal: Trajectory, now: float
-    ) -> None:
+    def _correct_goal(self, obj: np.ndarray, nominal: Trajectory, now: float) -> None:
         """`GoalCorrection`: nudge the robots' reference so the cage pushes the object home."""
         gc = self.goal_correction
         assert gc is not None
+        goal = final_point(nominal)
+        assert goal is not None
         track = self._object_track
         track.append((now, float(obj[0]), float(obj[1])))
         while track and track[0][0] < now - gc.still_s:
@@ -326,12 +291,19 @@ class SupervisorCore:
             not finished
             or nominal.held_since is not None
             or now - self._last_correction < gc.period_s
+            or now - track[0][0] < gc.still_s - 0.1  # not watched long enough
         ):
             return
-        span = np.ptp(np.array([(x, y) for _, x, y in track]), axis=0)
-        if now - track[0][0] < gc.still_s - 0.1 or float(np.hypot(*span)) > gc.still_m:
-            return  # still moving, or not watched long enough
-        offset = self._goal_offset + gc.gain * (goal - obj)
+        xy = np.array([(x, y) for _, x, y in track])
+        estimate = xy.mean(axis=0)
+        second = max(1, int(len(xy) / gc.still_s))  # about a second of samples
+        drift = float(np.hypot(*(xy[-second:].mean(axis=0) - xy[:second].mean(axis=0))))
+        spread = float(np.sqrt(np.mean(np.sum((xy - estimate) ** 2, axis=1))))
+        if drift > gc.still_m or spread > gc.spread_m:
+            return  # still moving (or shaking more than the tracker's noise)
+        if float(np.hypot(*(goal - estimate))) <= self.cage.eps + self.offset:
+            return  # home, as far as the tracker can tell
+        offset = self._goal_offset + gc.gain * (goal - estimate)
         limit = gc.limit * self.cage.radius
         size = float(np.hypot(*offset))
         if size > limit:
@@ -344,9 +316,10 @@ class SupervisorCore:
         target = goal + offset
         self.corrections += 1
         log.info(
-            "goal correction %d: object %.3f m from the goal; reference to goal + (%.3f, %.3f)",
+            "goal correction %d: object %.3f m from the goal (tracked); reference to goal + "
+            "(%.3f, %.3f)",
             self.corrections,
-            float(np.hypot(*(goal - obj))),
+            float(np.hypot(*(goal - estimate))),
             float(offset[0]),
             float(offset[1]),
         )
@@ -379,11 +352,11 @@ class SupervisorCore:
                 )
             )
 
-    def _global_closure(self, truth: WorldTruth) -> bool:
+    def _global_closure(self, view: TrackerView) -> bool:
         """The paper's hardware runs: closure from the overhead view — no gap on the ring the
         object passes through, every robot near the cage."""
-        obj = np.array([truth.object.x, truth.object.y])
-        pos = np.array([[r.x, r.y] for r in truth.robots]) if truth.robots else np.zeros((0, 2))
+        obj = np.array([view.object.x, view.object.y])
+        pos = np.array([[r.x, r.y] for r in view.robots]) if view.robots else np.zeros((0, 2))
         if len(pos) < 3:
             return False
         rel = pos - obj
@@ -409,13 +382,15 @@ class SupervisorCore:
         return {
             "success": self.phase == "success",
             "phase": self.phase,
-            "reason": getattr(self, "reason", ""),
+            "reason": self.reason,
             **self.metrics.summary(),
-            "sim_time": (getattr(self, "t_end", self.now) - self.t_start)
+            "sim_time": ((self.t_end if self.t_end is not None else self.now) - self.t_start)
             if self.t_start is not None
             else 0.0,
             "wall_time": time.monotonic() - self._wall_start,
             "goal_corrections": self.corrections,
+            "supervisor_pose_source": POSE_SOURCE,
+            "ticks_without_tracker_view": self.no_view,
         }
 
 
@@ -555,7 +530,7 @@ class Supervisor(SupervisorCore):
     def status(self) -> TaskStatus:
         with self._lock:
             modes = Counter(Mode(s.mode).name for s in self.states.values())
-        e = self.metrics.errors
+        n, sq = self._tracked_sq
         self._status_seq += 1
         return TaskStatus(
             seq=self._status_seq,
@@ -566,9 +541,10 @@ class Supervisor(SupervisorCore):
             t_first_closure=self.metrics.t_first_closure,
             t_all_transport=self.metrics.t_all_transport,
             t_success=self.metrics.t_success,
-            tracking_error=e[-1] if e else None,
-            rmse=float(np.sqrt(np.mean(np.square(e)))) if e else None,
-            reason=getattr(self, "reason", ""),
+            # The operator sees what the supervisor sees: the tracked object against c(t).
+            tracking_error=self.tracked_error,
+            rmse=math.sqrt(sq / n) if n else None,
+            reason=self.reason,
         )
 
     def results(self) -> dict[str, Any]:
@@ -691,7 +667,7 @@ def build_task_parts(sc: Any) -> tuple[ObjectSpec, Trajectory, Cage]:
     )
     goal = sc.goal
     if sc.trajectory == "waypoint" and goal is None:
-        rng = np.random.default_rng([sc.seed, 5])
+        rng = Streams(sc.seed).rng("waypoint")
         a = rng.uniform(0, 2 * math.pi)
         goal = (sc.object_x + 2.0 * math.cos(a), sc.object_y + 2.0 * math.sin(a))
     traj = Trajectory(

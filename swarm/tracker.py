@@ -28,7 +28,15 @@ import zenoh
 from swarm import bus
 from swarm.hal import ros_interface as ri
 from swarm.hal.ros_interface import ScarabConfig
-from swarm.messages import Pose2D, RobotTruth, WorldInfo, WorldTruth, encode
+from swarm.messages import (
+    Pose2D,
+    RobotTruth,
+    TrackedPose,
+    TrackerView,
+    WorldInfo,
+    WorldTruth,
+    encode,
+)
 from swarm.ros2 import SENSOR_QOS, Node, Subscription, resolve
 from swarm.world import robot_gaps
 
@@ -122,6 +130,10 @@ class TrackerBridge:
             object_contacts=0,  # not observable by a tracker
             overlaps=overlaps,
             min_robot_gap=min(min_gap, 1e6),
+            # Motion capture is both the lab's truth and what the supervisor acts on.
+            tracker=TrackerView(
+                object=obj, robots=[TrackedPose(r.key, r.x, r.y, r.theta) for r in robots]
+            ),
         )
 
     def _on_info_query(self, query: zenoh.Query) -> None:

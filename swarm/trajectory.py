@@ -92,6 +92,11 @@ def reference(traj: Trajectory, now: float) -> tuple[np.ndarray | None, np.ndarr
     return origin + pts[k] + frac * seg[k], velocity
 
 
+def path_length(traj: Trajectory) -> float:
+    """The path's length (m): its nominal duration is this over its speed."""
+    return float(_polyline(traj).cum[-1])
+
+
 def final_point(traj: Trajectory) -> np.ndarray | None:
     if traj.origin is None:
         return None

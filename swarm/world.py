@@ -16,8 +16,18 @@ import numpy as np
 import pymunk
 from pymunk.autogeometry import convex_decomposition
 
-from swarm.messages import LaserScan, Odometry, Pose2D, Power, RobotTruth, WorldTruth
+from swarm.messages import (
+    LaserScan,
+    Odometry,
+    Pose2D,
+    Power,
+    RobotTruth,
+    TrackedPose,
+    TrackerView,
+    WorldTruth,
+)
 from swarm.shapes import ObjectShape
+from swarm.streams import Streams
 
 G = 9.81
 URG_INCREMENT = 2 * math.pi / 1024  # 0.3515625°
@@ -113,8 +123,9 @@ class World:
         self.space.collision_slop = config.collision_slop
         self.robots: dict[str, _Robot] = {}
         self._slots = 0
-        self._object_rng = np.random.default_rng([config.seed, 1_000_003])
-        self._tracker_rng = np.random.default_rng([config.seed, 1_000_033])
+        self.streams = Streams(config.seed)
+        self._tracker_rng = self.streams.rng("object_tracker")
+        self._supervisor_rng = self.streams.rng("supervisor_tracker")
         self.object_body = self._build_object(obj, object_pose)
         if config.arena:
             self._build_walls(config.arena)
@@ -168,7 +179,7 @@ class World:
             self.space.add(wall)
 
     def add_robot(self, key: str, pose: Pose2D) -> None:
-        """Put a robot on the floor; its noise stream depends on the seed and its slot only."""
+        """Put a robot on the floor; its noise stream depends on the seed and its key only."""
         if key in self.robots:
             raise ValueError(f"robot {key!r} already exists")
         spec = self.config.robot
@@ -196,7 +207,7 @@ class World:
             body,
             shape,
             control,
-            np.random.default_rng([self.config.seed, slot]),
+            self.streams.rng("robot_tracker", key),
             odom=[pose.x, pose.y, pose.theta],
         )
 
@@ -272,6 +283,19 @@ class World:
         """The tracker's one noisy view of the object's reference point per call (for a tracker
         that publishes a single object pose, as the ROS 2 face does)."""
         return self._tracked(self.object_pose(), self._tracker_rng)
+
+    def tracker_view(self) -> TrackerView:
+        """What the overhead tracker shows the supervisor this tick: the object's reference point
+        and every robot's axle centre, each with the tracker's noise (its own stream)."""
+        rng = self._supervisor_rng
+        robots = []
+        for key in sorted(self.robots):
+            body = self.robots[key].body
+            p = self._tracked(
+                Pose2D(float(body.position.x), float(body.position.y), float(body.angle)), rng
+            )
+            robots.append(TrackedPose(key, p.x, p.y, p.theta))
+        return TrackerView(object=self._tracked(self.object_pose(), rng), robots=robots)
 
     def _tracked(self, true: Pose2D, rng: np.random.Generator) -> Pose2D:
         s = self.config.sensors
@@ -367,6 +391,8 @@ class World:
     def truth(
         self, clock: str, rejected: dict[str, int] | None = None, dropped: list[str] | None = None
     ) -> WorldTruth:
+        """The exact state of the floor (for the judge and displays) with the tracker's view of
+        it (for the supervisor's decisions)."""
         overlaps, min_gap = self.gaps()
         return WorldTruth(
             tick=self.tick,
@@ -379,6 +405,7 @@ class World:
             min_robot_gap=min_gap,
             rejected=dict(rejected or {}),
             dropped_robots=list(dropped or []),
+            tracker=self.tracker_view(),
         )
 
 
@@ -390,12 +417,13 @@ def spawn_poses(
     min_separation: float,
     seed: int,
 ) -> list[Pose2D]:
-    """Uniform starts in an annulus with a minimum separation and random headings (E1 setup)."""
+    """Uniform starts in an annulus with a minimum separation and random headings (E1 setup),
+    from the seed's `spawn` stream."""
     if count < 0:
         raise ValueError(f"count must be >= 0, got {count}")
     if not 0 <= r_inner < r_outer:
         raise ValueError(f"need 0 <= r_inner < r_outer, got {r_inner}, {r_outer}")
-    rng = np.random.default_rng([seed, 7])
+    rng = Streams(seed).rng("spawn")
     poses: list[Pose2D] = []
     for _ in range(200_000):
         if len(poses) == count:

@@ -202,7 +202,7 @@ class WorldServer:
             return self.spawn.pop(0)
         cx, cy, r_in, r_out = self.spawn_region
         taken = self.world.robot_positions()
-        rng = np.random.default_rng([self.world.config.seed, 99, len(self.world.robots)])
+        rng = self.world.streams.rng("join_spawn", len(self.world.robots))
         for _ in range(10_000):
             rad = math.sqrt(rng.uniform(r_in**2, r_out**2))
             a = rng.uniform(0, 2 * math.pi)

@@ -22,30 +22,82 @@ def test_wilson_interval_matches_known_values():
 
 def test_table2_batch_has_at_least_the_papers_trials_per_band():
     trials = ex.table2_trials()
-    counts: dict[tuple[str, str], int] = {}
+    counts: dict[tuple[str, str, str], int] = {}
     for t in trials:
-        key = (t.labels["object"], t.labels["band"])
+        key = (t.labels["supervisor"], t.labels["object"], t.labels["band"])
         counts[key] = counts.get(key, 0) + 1
-    for band, paper in ex.PAPER_TRIALS.items():
-        assert counts[band] >= paper, band
-    assert len(trials) >= 253
+    for row in ex.SUPERVISOR_ROWS:
+        for (obj, band), paper in ex.PAPER_TRIALS.items():
+            assert counts[(row, obj, band)] >= paper, (row, obj, band)
+    assert len(trials) >= 3 * 253
     assert {t.labels["n"] for t in trials if t.labels["object"] == "torus"} == set(range(5, 21))
     assert {t.labels["n"] for t in trials if t.labels["object"] == "L"} == set(range(7, 21))
     ids = [t.id for t in trials]
     assert len(set(ids)) == len(ids)
     assert ids == [t.id for t in ex.table2_trials()]  # stable: resume finds them again
-    assert (
-        len({t.scenario["seed"] for t in trials if t.labels["object"] == "torus"})
-        == counts[("torus", "small")] + counts[("torus", "large")]
-    )
+    by_row = {
+        row: [t.scenario["seed"] for t in trials if t.labels["supervisor"] == row]
+        for row in ex.SUPERVISOR_ROWS
+    }
+    torus = [
+        t for t in trials if t.labels["object"] == "torus" and t.labels["supervisor"] == "alone"
+    ]
+    assert len({t.scenario["seed"] for t in torus}) == len(torus)  # one seed per trial
+    assert by_row["alone"] == by_row["governor"] == by_row["both"]  # the rows are paired
+    for t in trials:
+        row = ex.SUPERVISOR_ROWS[t.labels["supervisor"]]
+        assert {k: t.scenario[k] for k in row} == row
+
+
+def _seeds(trials: list[ex.Trial]) -> set[int]:
+    return {t.scenario["seed"] for t in trials}
+
+
+def test_tuning_and_evaluation_seed_blocks_are_disjoint_in_every_experiment():
+    tuning, evaluation = ex.seed_base("tuning"), ex.seed_base("evaluation")
+    sets = {}
+    for block, base in (("tuning", tuning), ("evaluation", evaluation)):
+        sets[block] = (
+            _seeds(ex.table2_trials(seed=base))
+            | _seeds(ex.table3_trials(seed=base))
+            | _seeds(ex.ablation_trials(seed=base, deviations=["defaults"]))
+            | _seeds(ex.sweep_trials("length_unit", [0.4], seed=base))
+            # the largest team and trial index a batch can ask for
+            | _seeds(ex.table2_trials(["torus"], [100], {("torus", "large"): 999}, seed=base))
+        )
+    assert not sets["tuning"] & sets["evaluation"]
+    # The default of each experiment: tables on the evaluation block, tuning on the other.
+    assert ex.DEFAULT_BLOCK == {"table2": "evaluation", "table3": "evaluation", "sweep": "tuning"}
+    with pytest.raises(ValueError, match="unknown seed block"):
+        ex.seed_base("favourite")
+
+
+def test_ablation_runs_each_deviation_on_the_same_seeds_and_changes_only_it():
+    trials = ex.ablation_trials()
+    by_dev: dict[str, list[ex.Trial]] = {}
+    for t in trials:
+        by_dev.setdefault(t.labels["deviation"], []).append(t)
+    assert set(by_dev) == set(ex.DEVIATIONS)
+    base = by_dev["defaults"]
+    for dev, group in by_dev.items():
+        assert len([t for t in group if t.labels["object"] == "torus"]) >= 72
+        assert len([t for t in group if t.labels["object"] == "L"]) >= 72
+        assert [t.scenario["seed"] for t in group] == [t.scenario["seed"] for t in base]
+        controller, scenario = ex.DEVIATIONS[dev]
+        for t, b in zip(group, base, strict=True):
+            assert t.scenario["controller"] == controller
+            changed = {k for k in t.scenario if t.scenario[k] != b.scenario[k]}
+            assert changed <= {"controller", *scenario}, (dev, changed)
 
 
 def test_a_changed_parameter_is_a_different_trial():
-    a = ex.table2_trials(["torus"], [5], {("torus", "small"): 1})
-    b = ex.table2_trials(["torus"], [5], {("torus", "small"): 1}, controller={"d_near": 0.5})
+    a = ex.table2_trials(["torus"], [5], {("torus", "small"): 1}, rows=["both"])
+    b = ex.table2_trials(
+        ["torus"], [5], {("torus", "small"): 1}, controller={"d_near": 0.5}, rows=["both"]
+    )
     assert a[0].id != b[0].id
     c = ex.table2_trials(
-        ["torus"], [5], {("torus", "small"): 1}, scenario={"goal_correction": False}
+        ["torus"], [5], {("torus", "small"): 1}, scenario={"goal_correction": False}, rows=["both"]
     )
     assert c[0].scenario["goal_correction"] is False and c[0].id not in (a[0].id, b[0].id)
     assert b[0].scenario["controller"] == {"d_near": 0.5}
@@ -55,6 +107,7 @@ def _experiment(out, *extra: str) -> list[str]:
     return [
         *(sys.executable, "-m", "swarm", "experiment", "table2", "--objects", "torus"),
         *("--sizes", "5,13", "--per-band", "2", "--duration", "12", "--workers", "2"),
+        *("--rows", "alone"),
         *("--out", str(out), "--no-progress", *extra),
     ]
 
@@ -89,12 +142,15 @@ def test_table2_smoke_run_resumes_after_interruption(tmp_path):
         assert r["controller"]["length_unit"] > 0 and "seed" in r
     table = (out / "table.md").read_text()
     assert (
-        "| torus | n ≤ n_max | 5–5 | 2 |" in table and "| torus | n > n_max | 13–13 | 2 |" in table
+        "| torus | n ≤ n_max | 5–5 | method alone | 2 |" in table
+        and "| torus | n > n_max | 13–13 | method alone | 2 |" in table
     )
     assert table == table2_markdown(rows)
     assert (out / "success_vs_n.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     batches = [json.loads(line) for line in (out / "batches.jsonl").read_text().splitlines()]
     assert batches[-1]["ran"] == 4 - len(first) and batches[-1]["machine"]["cpus"] >= 1
+    assert batches[-1]["seeds"] == "evaluation"  # the default block of table2
+    assert all(r["seed"] > ex.seed_base("evaluation") for r in rows)
 
 
 @pytest.mark.timeout(180)
@@ -103,7 +159,7 @@ def test_table3_smoke_writes_table_and_figures(tmp_path):
     done = subprocess.run(
         [
             *(sys.executable, "-m", "swarm", "experiment", "table3", "--trials", "1"),
-            *("--duration", "45", "--out", str(out), "--no-progress"),
+            *("--duration", "45", "--out", str(out), "--no-progress", "--rows", "both"),
         ],
         capture_output=True,
         text=True,
@@ -111,9 +167,19 @@ def test_table3_smoke_writes_table_and_figures(tmp_path):
     )
     assert done.returncode == 0, done.stdout + done.stderr
     rows = ex.load_results(out / "results.jsonl")
-    assert sorted(r["labels"]["trajectory"] for r in rows) == ["linear", "sinusoidal"]
+    assert sorted((r["labels"]["trajectory"], r["labels"]["closure"]) for r in rows) == [
+        ("linear", "global"),
+        ("linear", "local"),
+        ("sinusoidal", "global"),
+        ("sinusoidal", "local"),
+    ]
+    assert all(
+        r["scenario"]["global_closure"] == (r["labels"]["closure"] == "global") for r in rows
+    )
     assert all(r["mse"] is not None for r in rows), "45 s reach TRANSPORT: errors are measured"
-    assert "| linear | off | 1 |" in (out / "table.md").read_text()
+    assert all(r["rmse_nominal"] is not None for r in rows)
+    table = (out / "table.md").read_text()
+    assert "| linear | + governor + goal correction | local | off | 1 |" in table
     for fig in ("fig11_object_paths.png", "fig12_robot_paths.png"):
         assert (out / fig).read_bytes()[:4] == b"\x89PNG"
 

@@ -4,7 +4,17 @@ import numpy as np
 import pytest
 
 from swarm.behaviors import Cage, ControllerParams, Mode
-from swarm.messages import ObjectSpec, Pose2D, RobotState, RobotTruth, Task, Trajectory, WorldTruth
+from swarm.messages import (
+    ObjectSpec,
+    Pose2D,
+    RobotState,
+    RobotTruth,
+    Task,
+    TrackedPose,
+    TrackerView,
+    Trajectory,
+    WorldTruth,
+)
 from swarm.supervisor import GoalCorrection, SupervisorCore
 from swarm.trajectory import reference
 
@@ -36,7 +46,14 @@ def make(goal=(0.5, 0.0), correction: GoalCorrection | None = CORRECTION) -> Rec
     return sup
 
 
-def view(tick: int, obj: tuple[float, float]) -> tuple[WorldTruth, dict[str, RobotState]]:
+def view(
+    tick: int, obj: tuple[float, float], tracked: tuple[float, float] | None = None
+) -> tuple[WorldTruth, dict[str, RobotState]]:
+    """The truth at `obj`; the tracker sees `tracked`, or `obj` with the simulated tracker's
+    2.5 cm noise."""
+    if tracked is None:
+        noise = np.random.default_rng(tick).normal(0.0, 0.025, 2)
+        tracked = (obj[0] + noise[0], obj[1] + noise[1])
     truth = WorldTruth(
         tick=tick,
         stamp=round(tick * DT, 9),
@@ -46,6 +63,10 @@ def view(tick: int, obj: tuple[float, float]) -> tuple[WorldTruth, dict[str, Rob
         object_contacts=0,
         overlaps=0,
         min_robot_gap=1e6,
+        tracker=TrackerView(
+            object=Pose2D(tracked[0], tracked[1], 0.0),
+            robots=[TrackedPose("r000", 1.0, 0.0, 0.0)],
+        ),
     )
     state = RobotState(
         seq=tick + 1,
@@ -63,11 +84,11 @@ def view(tick: int, obj: tuple[float, float]) -> tuple[WorldTruth, dict[str, Rob
     return truth, {"r000": state}
 
 
-def run(sup: Recorder, ticks: range, obj) -> None:
+def run(sup: Recorder, ticks: range, obj, tracked=None) -> None:
     for k in ticks:
         if sup.done.is_set():
             return
-        sup.judge(*view(k, obj(k) if callable(obj) else obj))
+        sup.judge(*view(k, obj(k) if callable(obj) else obj, tracked))
 
 
 def test_object_resting_off_the_goal_gets_the_reference_nudged_and_is_judged_at_the_goal():
@@ -90,7 +111,7 @@ def test_no_correction_while_the_reference_still_moves_or_the_object_moves():
     run(sup, range(0, 300), lambda k: (0.004 * k, 0.0))  # 15 s: reference still running
     assert sup.corrections == 0
     sup = make()
-    run(sup, range(0, 400), lambda k: (0.3 + 0.05 * np.sin(k / 5), 0.0))  # keeps moving
+    run(sup, range(0, 400), lambda k: (0.3 + 0.08 * np.sin(k / 5), 0.0))  # keeps moving
     assert sup.corrections == 0
 
 
@@ -100,3 +121,33 @@ def test_correction_off_leaves_the_reference_alone():
     assert sup.corrections == 0 and sup.task.trajectory.goal == (0.5, 0.0)
     c, _ = reference(sup.task.trajectory, 20.0)
     assert c is not None and c[0] == pytest.approx(0.5)
+
+
+def test_decisions_follow_the_tracker_not_the_truth():
+    """The truth sits on the reference; the tracker sees the object 1 m behind: the governor
+    holds c(t) (it acts on the tracker), while the judge's error is the truth's."""
+    cage = Cage.for_object(0.6, 0.6, 0.08, ControllerParams())
+    sup = Recorder(
+        obj=ObjectSpec(d_min=0.6, d_max=0.6, eps=0.08),
+        trajectory=Trajectory(kind="linear", speed=0.05, length=3.0),
+        cage=cage,
+    )
+    sup.start()
+    run(sup, range(0, 2), (0.0, 0.0), tracked=(0.2, 0.1))
+    assert sup.task.trajectory.origin == (0.2, 0.1)  # anchored where the tracker saw it
+    run(sup, range(2, 40), lambda k: (0.2 + 0.05 * k * DT, 0.1), tracked=(-0.8, 0.1))
+    assert sup.task.trajectory.held_since is not None  # held: the tracked object lags
+    # Judged on the truth, which kept up with the time-based reference.
+    assert max(sup.metrics.errors_nominal[2:]) < 1e-9
+    assert sup.results()["supervisor_pose_source"] == "tracker"
+    status = sup.tracked_error
+    assert status is not None and status > 0.9
+
+
+def test_no_tracker_view_no_decision():
+    sup = make()
+    truth, used = view(0, (0.0, 0.0))
+    import msgspec
+
+    sup.judge(msgspec.structs.replace(truth, tracker=None), used)
+    assert sup.task.trajectory.origin is None and sup.no_view == 1
