@@ -44,18 +44,28 @@ def robot_keys(count: int) -> list[str]:
 
 
 def run_inprocess(
-    sc: Scenario, *, trace: bool = False, scans: bool = True, max_ticks: int | None = None
+    sc: Scenario,
+    *,
+    trace: bool = False,
+    scans: bool = True,
+    max_ticks: int | None = None,
+    keys: list[str] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
     """Run `sc` to its verdict; returns (the run report's results, the trace if asked for).
 
     `scans=False` skips the laser (the caging controller does not read it; the trajectory is
-    the same).
+    the same). `keys` names the robots (default: `swarm up`'s r000, r001, ...): a robot's
+    tracker noise is drawn from a stream keyed by its name, so a multi-process run is matched
+    only with the names it used.
     """
     wall0 = time.monotonic()
     sc = replace(sc, clock="lockstep")
     params = sc.params()
     world, spawn = build_world(sc)
-    robots = {key: AgentCore(key, params) for key in robot_keys(sc.robots)}
+    names = robot_keys(sc.robots) if keys is None else list(keys)
+    if len(names) != sc.robots or len(set(names)) != len(names):
+        raise ValueError(f"need {sc.robots} distinct robot keys, got {names}")
+    robots = {key: AgentCore(key, params) for key in names}
     obj, traj, cage = build_task_parts(sc)
     sup = _LocalSupervisor(
         robots,

@@ -11,7 +11,9 @@ import time
 import pytest
 
 from swarm.behaviors import Mode
+from swarm.inprocess import run_inprocess
 from swarm.messages import Trajectory
+from swarm.scenario import Scenario
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]
 
@@ -93,21 +95,33 @@ def test_lockstep_runs_of_one_seed_give_the_same_result(swarm):
 def test_six_robots_carry_the_l_to_a_waypoint(swarm):
     # Six is the L's n_min by the chord rule (eq 15 says 7): a marginal cage that loses closure
     # now and then, and whose reference point can rest off-centre; the goal correction brings it
-    # home. Seed 10: success at 252.75 s in-process, identical here (six on the L take 250-300 s
-    # of simulated time; seeds 2 and 4 do not make it within 300 s).
-    run = swarm(
-        object="L",
-        robots=6,
-        trajectory="waypoint",
-        goal=[1.2, 0.6],
+    # home. Six on the L take 200-370 s of simulated time on seeds 10-13.
+    scenario = {
+        "object": "L",
+        "robots": 6,
+        "trajectory": "waypoint",
+        "goal": [1.2, 0.6],
         **{**LOCKSTEP, "seed": 10, "duration": 400.0},
-    )
+    }
+    run = swarm(**scenario)
     run.start(6)
     data = run.wait_report(280)
     assert data["success"], data
     assert data["overlaps"] == 0 and not data["escaped"]
-    assert data["t_success"] == pytest.approx(252.75)
-    assert data["goal_corrections"] >= 1
+    assert data["supervisor_pose_source"] == "tracker"
+    # What any success must show: closure, then transport (anchored after closure), then the
+    # goal held, in that order.
+    assert 0 < data["t_first_closure"] <= data["t_all_transport"] <= data["t_success"] <= 400
+    assert data["t_success"] >= data["t_first_closure"] + data["t_goal"]
+    assert data["t_goal"] > 0 and data["t_goal_nominal"] > 0
+    # ... and the same run as the in-process runner makes it from the same seed.
+    alone, _ = run_inprocess(
+        Scenario(**{**scenario, "goal": (1.2, 0.6)}),
+        scans=False,
+        keys=[f"r{i:02d}" for i in range(6)],  # the names this fixture gives its agents
+    )
+    for key in ("t_success", "t_first_closure", "goal_corrections", "mode_regressions"):
+        assert data[key] == alone[key], key
 
 
 def test_late_robot_gets_the_task_in_realtime(swarm):

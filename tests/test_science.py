@@ -1,0 +1,128 @@
+"""Pins of the science: eqs 10-14 computed by hand for a small configuration, and the readings
+([A3], the TRANSPORT gains) that must not change unnoticed. docs/CONTROLLER.md has the equations.
+
+The hand computation below is a separate transcription of the equations in plain floats, not a
+call into swarm.behaviors; the literal values beside it were computed with it once and pin it.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from swarm import behaviors as b
+from swarm.behaviors import Cage, CagingController, ControllerParams, Mode, NeighbourStates
+from swarm.shapes import torus
+
+P = ControllerParams()
+R_CAGE = 0.58
+Q_I = (0.75, 0.10)  # off the ring, so that −∇φ and the [A3] reading matter
+NEIGHBOURS = [(0.58 * math.cos(0.9), 0.58 * math.sin(0.9)), (0.50, -0.45)]
+
+
+def _sig_plus(w: float) -> float:
+    return 1.0 / (1.0 + math.exp(1.0 - w))  # eq 8
+
+
+def _sig_minus(w: float) -> float:
+    return 1.0 / (1.0 + math.exp(w - 1.0))  # eq 9
+
+
+def _fields(x: float, y: float, r_cage: float, r0: float) -> tuple[tuple[float, float], ...]:
+    """−∇φ (eq 4, β0 centred on c = 0) and −∇×ψ at (x, y)."""
+    rel2 = x * x + y * y
+    g = rel2 - r_cage**2
+    beta = r0**2 - rel2
+    s = 2 * g * (2 * beta + g) / (g * g + beta) ** 2
+    return (-s * x, -s * y), (2 * y * -1.0, 2 * x)  # −[2y, −2x]
+
+
+def hand(field_at: str = "neighbour", k_n: float = 10.0, k_t: float = 0.35) -> dict[str, float]:
+    """N_i, T_i (eqs 12-13), f, g (eqs 10-11) and u_i (eq 14) for Q_I among NEIGHBOURS."""
+    unit, r0 = P.length_unit, P.workspace_radius
+    contact = 2 * (P.robot_radius + P.offset) / unit  # [A4] r_i = r + l, in length units
+    n_sum = t_sum = 0.0
+    for qx, qy in NEIGHBOURS:
+        at = (qx, qy) if field_at == "neighbour" else Q_I
+        fn, ft = _fields(*at, R_CAGE, r0)
+        dx, dy = (Q_I[0] - qx) / unit, (Q_I[1] - qy) / unit
+        d = max(math.hypot(dx, dy), contact + P.contact_margin / unit)
+        den2, den4 = d**2 - contact**2, d**4 - contact**4
+        for field, acc in ((fn, "n"), (ft, "t")):
+            proj = dx * field[0] + dy * field[1]
+            term = _sig_plus(proj / den2) / den2 - _sig_minus(proj / den4) / den4
+            if acc == "n":
+                n_sum += term
+            else:
+                t_sum += term
+    f = _sig_plus(n_sum)
+    g = 1.0 - _sig_minus(t_sum)
+    (nx, ny), (tx, ty) = _fields(*Q_I, R_CAGE, r0)
+    u = (k_n * nx * f + k_t * tx * g, k_n * ny * f + k_t * ty * g)
+    return {"N": n_sum, "T": t_sum, "f": f, "g": g, "ux": u[0], "uy": u[1]}
+
+
+def test_hand_computed_sums_have_the_pinned_values():
+    h = hand()
+    assert h["N"] == pytest.approx(0.0387116106, abs=1e-9)
+    assert h["T"] == pytest.approx(-0.0283419505, abs=1e-9)
+    assert h["f"] == pytest.approx(0.2766203120, abs=1e-9)
+    assert h["g"] == pytest.approx(0.2634056779, abs=1e-9)
+    assert (h["ux"], h["uy"]) == pytest.approx((-0.0986682849, 0.1275906626), abs=1e-9)
+
+
+def test_modulation_equals_the_hand_computation_at_the_default_reading():
+    h = hand()
+    f, g = b.modulation(np.array(Q_I), np.array(NEIGHBOURS), np.zeros(2), R_CAGE, P)
+    assert f == pytest.approx(h["f"], rel=1e-12) and g == pytest.approx(h["g"], rel=1e-12)
+
+
+def test_the_a3_default_is_the_literal_reading_fields_at_the_neighbour():
+    """[A3]: eqs 6-7 take F_j at q_j. Evaluating at q_i instead changes N_i here (not T_i: the
+    rotational field is linear, so (q_i − q_j)·(−∇×ψ) is the same at either point)."""
+    assert P.pair_field_at == "neighbour"
+    literal, other = hand("neighbour"), hand("self")
+    assert abs(literal["N"] - other["N"]) > 0.01 and literal["T"] == pytest.approx(other["T"])
+    u = b.control_velocity(
+        np.array(Q_I), np.array(NEIGHBOURS), np.zeros(2), R_CAGE, 10.0, replace_guard(P)
+    )
+    assert u[0] == pytest.approx(literal["ux"], rel=1e-12)
+    assert u[1] == pytest.approx(literal["uy"], rel=1e-12)
+    assert abs(u[0] - other["ux"]) > 5e-4
+
+
+def replace_guard(params: ControllerParams) -> ControllerParams:
+    """The same parameters without the contact guard (it only ever removes a closing part)."""
+    return ControllerParams.from_dict({**params.as_dict(), "contact_guard": False})
+
+
+@pytest.mark.parametrize(
+    ("mode", "k_n", "k_t"),
+    [(Mode.SURROUND, 10.0, 0.35), (Mode.TRANSPORT, 30.0, 0.05)],
+)
+def test_each_mode_uses_its_own_gains(mode, k_n, k_t):
+    """K_N and K_T per mode as the defaults say (SURROUND: K_S = 10, K_T = 0.35; TRANSPORT:
+    K_N = 30 and the transport orbit gain 0.05): a controller that used the SURROUND gains in
+    TRANSPORT, or the reverse, fails here."""
+    assert (P.gain(mode), P.orbit_gain(mode)) == (k_n, k_t)
+    params = replace_guard(P)
+    shape = torus()
+    cage = Cage(shape.d_min, shape.d_max, 0.08, R_CAGE, 5, 12)
+    ctl = CagingController(params)
+    ctl.mode_state = b.ModeState(mode=mode)
+    ctl.quorum = 5
+    neighbours = NeighbourStates(
+        positions=np.array(NEIGHBOURS),
+        modes=np.array([int(mode)] * 2),
+        quorum=np.array([5, 5]),
+        ids=("a", "b"),
+    )
+    # Reference at the object: TRANSPORT centres on c(t) = the same point, so both modes see
+    # the same geometry and differ only by their gains.
+    d = ctl.step(np.array(Q_I), 0.0, np.zeros(2), cage, neighbours, reference=np.zeros(2))
+    assert d.mode == mode
+    h = hand(k_n=k_n, k_t=k_t)
+    assert d.u[0] == pytest.approx(h["ux"], rel=1e-12)
+    assert d.u[1] == pytest.approx(h["uy"], rel=1e-12)
+    swapped = hand(k_n=10.0 if k_n == 30.0 else 30.0, k_t=0.35 if k_t == 0.05 else 0.05)
+    assert abs(d.u[0] - swapped["ux"]) > 0.1
