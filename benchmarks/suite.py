@@ -118,12 +118,17 @@ def inprocess(n: int, duration: float) -> float:
 
 
 def table2_wall() -> dict[str, Any] | None:
-    """The last full Table II batch's wall time, as recorded by `swarm experiment table2`."""
-    path = ROOT / "docs/results/table2/batches.jsonl"
+    """The evaluation Table II's wall time, as `swarm experiment table2` recorded its batches
+    (the supervisor rows may have run as several)."""
+    path = ROOT / "docs/results/table2-evaluation/batches.jsonl"
     if not path.exists():
         return None
-    last = json.loads(path.read_text().splitlines()[-1])
-    return {"trials": last["ran"], "wall_min": last["wall_time"] / 60, "machine": last["machine"]}
+    batches = [json.loads(line) for line in path.read_text().splitlines() if line]
+    return {
+        "trials": sum(b["ran"] for b in batches),
+        "wall_min": sum(b["wall_time"] for b in batches) / 60,
+        "machine": batches[-1]["machine"],
+    }
 
 
 def main() -> None:

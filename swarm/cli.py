@@ -327,6 +327,14 @@ def _experiment(args: argparse.Namespace) -> int:
         (out / "sweeps.md").write_text(table)
         print(table)
         return 0
+    elif args.doc:  # report --doc FILE: FILE's results tables made again from their files
+        from swarm.results import doc_table_blocks, refresh_doc_tables
+
+        doc = Path(args.doc)
+        doc.write_text(refresh_doc_tables(doc.read_text(), Path.cwd()))
+        for kind, path in doc_table_blocks(doc.read_text()):
+            print(f"{doc}: {kind} from {path}")
+        return 0
     else:  # report: tables and figures again from what the results file holds
         rows = ex.load_results(out / "results.jsonl")
         experiment = rows[0]["experiment"] if rows else ""
@@ -482,6 +490,10 @@ def build_parser() -> argparse.ArgumentParser:
         "three, table3 alone,both)",
     )
     p.add_argument("--deviations", help="ablation: which deviations (default: all)")
+    p.add_argument(
+        "--doc",
+        help="report: refresh the results tables of this Markdown file (run from the repository)",
+    )
     p.add_argument("--duration", type=float, help="simulated timeout per trial (s)")
     p.add_argument("--objects", default="torus,L")
     p.add_argument("--sizes", help="table2: team sizes (default n_min..20); sweep: n_min,n_max,20")

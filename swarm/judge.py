@@ -21,8 +21,10 @@ from swarm.trajectory import crosstrack_distance, final_point, path_length, refe
 
 SUCCESS_HOLD_S = 2.0  # the object within eps + l of the goal for this long: success
 LOST_MARGIN = 0.5  # the object farther than 2 r_cage + this from the reference: lost, a failure
-ESCAPE_MIN_ROBOTS = 3  # escapes are measured while at least this many robots are in TRANSPORT
-ESCAPE_RULE = "disc of radius r_cage about the centroid of the robots in TRANSPORT (>= 3)"
+# Escapes are measured while at least n_min robots (and 3) are in TRANSPORT: fewer do not make a
+# cage (eq 15), and a few neighbours on one side of the ring have their centroid off the object.
+ESCAPE_MIN_ROBOTS = 3
+ESCAPE_RULE = "disc of radius r_cage about the centroid of the robots in TRANSPORT (>= n_min)"
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,9 @@ class Metrics:
     escaped: bool = False  # lost: the failure, see LOST_MARGIN
     escapes: int = 0  # times the object left the disc of ESCAPE_RULE
     max_escape: float = 0.0  # farthest it went beyond that disc's rim (m)
+    escape_time: float = 0.0  # simulated seconds it spent outside that disc
     _outside: bool = False
+    _outside_since: float | None = None  # stamp of the last tick measured outside
 
     def summary(self) -> dict[str, Any]:
         e, en, ct = (np.asarray(v) for v in (self.errors, self.errors_nominal, self.crosstrack))
@@ -73,6 +77,7 @@ class Metrics:
             "escaped": self.escaped,
             "escapes": self.escapes,
             "max_escape": self.max_escape,
+            "escape_time": self.escape_time,
             "escape_rule": ESCAPE_RULE,
             "mse": float(np.mean(e**2)) if len(e) else None,
             "rmse": rms(e),
@@ -164,12 +169,14 @@ class Judge:
         caging = [
             (r.x, r.y) for r in truth.robots if r.key in used and used[r.key].mode == Mode.TRANSPORT
         ]
-        if len(caging) < ESCAPE_MIN_ROBOTS:
+        if len(caging) < max(ESCAPE_MIN_ROBOTS, self.cage.n_min):
             return  # no cage to escape from; an exit in progress stays one exit
         centre = np.mean(np.asarray(caging), axis=0)
         beyond = float(np.hypot(*(obj - centre))) - self.cage.radius
         outside = beyond > 0.0
         if outside and not m._outside:
             m.escapes += 1
-        m._outside = outside
+        elif outside and m._outside_since is not None:
+            m.escape_time += truth.stamp - m._outside_since
+        m._outside, m._outside_since = outside, truth.stamp if outside else None
         m.max_escape = max(m.max_escape, beyond)

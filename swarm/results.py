@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 import statistics
 from collections import defaultdict
 from collections.abc import Callable, Iterable
@@ -127,8 +128,18 @@ def _cage_cells(rows: list[Row]) -> str:
 
 
 def table2_markdown(rows: list[Row]) -> str:
+    """Table II: success per object, band and supervisor row, then per team size."""
+    return (
+        table2_bands_markdown(rows)
+        + "\nPer team size (medians over the trials; times in simulated seconds from the start):"
+        + "\n\n"
+        + table2_sizes_markdown(rows)
+    )
+
+
+def table2_bands_markdown(rows: list[Row]) -> str:
     """Table II: success per object, band (n ≤ n_max, n > n_max) and supervisor row, beside the
-    paper with Fisher's exact p, plus a per-n breakdown."""
+    paper with Fisher's exact p."""
     lines = [
         "| object | band | n | supervisor | trials | success | rate | Wilson 95 % | paper "
         "| Fisher p | t closure (s) | t success (s) | regressions: median (mean ± sd) "
@@ -156,10 +167,12 @@ def table2_markdown(rows: list[Row]) -> str:
             f"| {fisher} | {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
             f"| {_cage_cells(group)} | {sum(r.get('goal_corrections') or 0 for r in group)} |"
         )
-    lines += [
-        "",
-        "Per team size (medians over the trials; times in simulated seconds from the start):",
-        "",
+    return "\n".join(lines) + "\n"
+
+
+def table2_sizes_markdown(rows: list[Row]) -> str:
+    """Table II per team size and supervisor row."""
+    lines = [
         "| object | n | supervisor | trials | success | rate | Wilson 95 % | t closure "
         "| t success | regressions (median) |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -439,3 +452,66 @@ def write_outputs(
         (folder / "table.md").write_text(sweep_markdown(rows, parameter))
         written.append(folder / "table.md")
     return written
+
+
+# --- tables in documents -------------------------------------------------------------------------
+
+
+# A table in a Markdown document made from a results file, between these two comments:
+#   <!-- results: KIND PATH -->  ...  <!-- /results -->
+# KIND names a generator in DOC_TABLES and PATH its results file or folder (relative to the
+# repository). Refreshing the document rewrites every such block; a test checks that none
+# differs from its file.
+
+
+def _from_file(table: Callable[[list[Row]], str]) -> Callable[[Path], str]:
+    def make(path: Path) -> str:
+        from swarm.experiments import load_results
+
+        if not path.is_file():
+            raise ValueError(f"no results file {path}")
+        return table(load_results(path))
+
+    return make
+
+
+def _sweeps(folder: Path) -> str:
+    from swarm.behaviors import ControllerParams
+
+    if not folder.is_dir():
+        raise ValueError(f"no results folder {folder}")
+    return sweeps_summary(folder, ControllerParams().as_dict())
+
+
+DOC_TABLES: dict[str, Callable[[Path], str]] = {
+    "table2": _from_file(table2_bands_markdown),
+    "table2-sizes": _from_file(table2_sizes_markdown),
+    "table3": _from_file(table3_markdown),
+    "ablation": _from_file(ablation_markdown),
+    "sweeps": _sweeps,  # PATH: a folder holding sweep-*/results.jsonl
+}
+_BLOCK = re.compile(
+    r"(<!-- results: (?P<kind>[\w-]+) (?P<path>\S+) -->\n)(?P<body>.*?)(<!-- /results -->)",
+    re.DOTALL,
+)
+
+
+def refresh_doc_tables(text: str, root: Path) -> str:
+    """`text` with every results block made again from its results file."""
+
+    def block(m: re.Match[str]) -> str:
+        kind = m["kind"]
+        if kind not in DOC_TABLES:
+            raise ValueError(f"unknown results table {kind!r}; known: {', '.join(DOC_TABLES)}")
+        try:
+            table = DOC_TABLES[kind](root / m["path"])
+        except ValueError as exc:
+            raise ValueError(f"results table {kind} {m['path']}: {exc}") from exc
+        return m[1] + "\n" + table + "\n" + m[5]
+
+    return _BLOCK.sub(block, text)
+
+
+def doc_table_blocks(text: str) -> list[tuple[str, str]]:
+    """(kind, path) of every results block in `text`."""
+    return [(m["kind"], m["path"]) for m in _BLOCK.finditer(text)]

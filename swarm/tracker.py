@@ -8,8 +8,9 @@ tracked after its agent leaves (it still stands on the floor). Overlaps are coun
 tracked positions with a tolerance for the tracker's noise.
 
 `smoothing` (s, default 0: raw) reports the object's position averaged over that window. The
-supervisor's stillness and hold tests assume a truth about as precise as motion capture's
-millimetres; a noisier tracker (the simulated one has the paper's 2.5 cm) needs it.
+supervisor acts on this view (`WorldTruth.tracker`, the same poses) and its goal correction
+averages the object over its own stillness window, so raw poses do even with a tracker as noisy
+as the simulated one (2.5 cm).
 
 Never run it beside a world server on the same run: both publish the truth.
 """

@@ -1,0 +1,62 @@
+"""Every results table in the docs is what its results file says, and the numbers the text cites
+come from one."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from swarm.results import doc_table_blocks, refresh_doc_tables
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_results_table_matches_its_results_file(doc):
+    text = doc.read_text()
+    assert refresh_doc_tables(text, ROOT) == text, (
+        f"{doc.name}: a results table differs from its file; "
+        "run `swarm experiment report --doc` on it and read what changed"
+    )
+
+
+def test_results_md_carries_the_evaluation_tables_and_the_ablation():
+    blocks = doc_table_blocks((ROOT / "docs" / "RESULTS.md").read_text())
+    kinds = {kind for kind, _ in blocks}
+    assert {"table2", "table3", "ablation"} <= kinds
+    for kind, path in blocks:
+        if kind == "sweeps":
+            continue  # a folder of sweeps, run before the seed blocks existed (RESULTS.md says)
+        rows = [json.loads(line) for line in (ROOT / path).read_text().splitlines() if line]
+        batches = (ROOT / path).with_name("batches.jsonl").read_text().splitlines()
+        blocks_used = {json.loads(b).get("seeds") for b in batches}
+        if kind in ("table2", "table2-sizes", "table3"):
+            assert blocks_used == {"evaluation"}, (path, blocks_used)
+            assert all(r["seed"] > 700_000 for r in rows)
+        if kind == "ablation":
+            assert blocks_used == {"tuning"}, (path, blocks_used)
+        assert all(r.get("supervisor_pose_source") == "tracker" for r in rows), path
+        assert all("escapes" in r and "max_escape" in r for r in rows), path
+
+
+def test_a_changed_number_is_caught(tmp_path):
+    """The check is not vacuous: one digit changed in a table is a mismatch."""
+    doc = ROOT / "docs" / "RESULTS.md"
+    blocks = doc_table_blocks(doc.read_text())
+    kind, path = blocks[0]
+    (tmp_path / Path(path).parent).mkdir(parents=True)
+    shutil.copy(ROOT / path, tmp_path / path)
+    text = refresh_doc_tables(f"<!-- results: {kind} {path} -->\n<!-- /results -->\n", tmp_path)
+    assert refresh_doc_tables(text, tmp_path) == text
+    i = next(i for i, ch in enumerate(text) if ch.isdigit() and text[i - 1] == " ")
+    forged = text[:i] + str((int(text[i]) + 1) % 10) + text[i + 1 :]
+    assert refresh_doc_tables(forged, tmp_path) != forged
+
+
+def test_unknown_tables_and_missing_files_are_named(tmp_path):
+    with pytest.raises(ValueError, match="unknown results table 'table9'"):
+        refresh_doc_tables("<!-- results: table9 x.jsonl -->\n<!-- /results -->", tmp_path)
+    with pytest.raises(ValueError, match="table2 none.jsonl: no results file"):
+        refresh_doc_tables("<!-- results: table2 none.jsonl -->\n<!-- /results -->", tmp_path)
