@@ -58,5 +58,5 @@ def test_a_changed_number_is_caught(tmp_path):
 def test_unknown_tables_and_missing_files_are_named(tmp_path):
     with pytest.raises(ValueError, match="unknown results table 'table9'"):
         refresh_doc_tables("<!-- results: table9 x.jsonl -->\n<!-- /results -->", tmp_path)
-    with pytest.raises(ValueError, match="table2 none.jsonl: no results file"):
+    with pytest.raises(ValueError, match=r"table2 none\.jsonl: no results file"):
         refresh_doc_tables("<!-- results: table2 none.jsonl -->\n<!-- /results -->", tmp_path)

@@ -1,5 +1,6 @@
 """Pins of the science: eqs 10-14 computed by hand for a small configuration, and the readings
-([A3], the TRANSPORT gains) that must not change unnoticed. swarm/behaviors.py numbers the equations.
+([A3], the TRANSPORT gains) that must not change unnoticed (swarm/behaviors.py numbers the
+equations).
 
 The hand computation below is a separate transcription of the equations in plain floats, not a
 call into swarm.behaviors; the literal values beside it were computed with it once and pin it.
