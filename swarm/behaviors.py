@@ -666,6 +666,13 @@ def distance_to_cage(q: Array, c: Array, r_cage: float) -> float:
     return abs(math.hypot(q[0] - c[0], q[1] - c[1]) - r_cage)
 
 
+# Why a robot left TRANSPORT (the condition that held on the tick it switched back to SURROUND):
+#   global_closure  the supervisor's overhead closure said open (the paper's hardware runs)
+#   no_adjacent     no caging neighbour on one side (i+ or i− missing: a gap in the ring)
+#   quorum          both adjacent neighbours there, but the quorum they pass on fell below n_min
+REGRESSION_CAUSES = ("global_closure", "no_adjacent", "quorum")
+
+
 @dataclass(frozen=True)
 class ModeState:
     """The current mode plus the debounce of a pending switch."""
@@ -749,6 +756,7 @@ class Decision:
     i_plus: str | None = None  # ids of the adjacent agents (for display), when known
     i_minus: str | None = None
     outside_workspace: bool = False
+    left_transport: str | None = None  # this step switched TRANSPORT → SURROUND, and why
 
 
 @dataclass
@@ -763,6 +771,7 @@ class CagingController:
     mode_state: ModeState = field(default_factory=ModeState)
     quorum: int = 0
     _members: frozenset[str] = frozenset()
+    regressions: dict[str, int] = field(default_factory=dict)  # TRANSPORT → SURROUND, by cause
 
     @property
     def mode(self) -> Mode:
@@ -773,6 +782,7 @@ class CagingController:
         self.mode_state = ModeState()
         self.quorum = 0
         self._members = frozenset()
+        self.regressions = {}
 
     def step(
         self,
@@ -824,6 +834,16 @@ class CagingController:
         ticks = p.debounce_regress_ticks if mode == Mode.TRANSPORT else p.debounce_ticks
         self.mode_state = mode_transition(self.mode_state, wanted, ticks)
         new_mode = self.mode_state.mode
+        left = None
+        if mode == Mode.TRANSPORT and new_mode == Mode.SURROUND:
+            left = (
+                "global_closure"
+                if global_closure is not None
+                else "no_adjacent"
+                if i_plus is None or i_minus is None
+                else "quorum"
+            )
+            self.regressions[left] = self.regressions.get(left, 0) + 1
         if new_mode != Mode.TRANSPORT:
             centre = object_centre
         elif reference is not None:
@@ -858,6 +878,7 @@ class CagingController:
             i_plus=i_plus,
             i_minus=i_minus,
             outside_workspace=outside,
+            left_transport=left,
         )
 
     def _quorum_step(

@@ -15,7 +15,7 @@ from typing import Any, Literal
 import msgspec
 import numpy as np
 
-from swarm.behaviors import Cage, Mode
+from swarm.behaviors import REGRESSION_CAUSES, Cage, Mode
 from swarm.messages import RobotState, Trajectory, WorldTruth
 from swarm.trajectory import crosstrack_distance, final_point, path_length, reference
 
@@ -59,6 +59,7 @@ class Metrics:
     escapes: int = 0  # times the object left the disc of ESCAPE_RULE
     max_escape: float = 0.0  # farthest it went beyond that disc's rim (m)
     escape_time: float = 0.0  # simulated seconds it spent outside that disc
+    regressions_by_robot: dict[str, dict[str, int]] = field(default_factory=dict)
     _outside: bool = False
     _outside_since: float | None = None  # stamp of the last tick measured outside
 
@@ -88,7 +89,16 @@ class Metrics:
             "max_simultaneous_overlaps": self.max_overlaps,
             "min_robot_gap": None if math.isinf(self.min_robot_gap) else self.min_robot_gap,
             "mode_regressions": self.mode_regressions,
+            "regressions_by_cause": self.regressions_by_cause(),
         }
+
+    def regressions_by_cause(self) -> dict[str, int]:
+        """The robots' own counts of leaving TRANSPORT, by cause, summed over the team."""
+        total = dict.fromkeys(REGRESSION_CAUSES, 0)
+        for counts in self.regressions_by_robot.values():
+            for cause, k in counts.items():
+                total[cause] = total.get(cause, 0) + k
+        return total
 
 
 class Judge:
@@ -127,6 +137,7 @@ class Judge:
             if self._last_mode.get(robot) == Mode.TRANSPORT and s.mode == Mode.SURROUND:
                 m.mode_regressions += 1
             self._last_mode[robot] = s.mode
+            m.regressions_by_robot[robot] = dict(s.regressions)
         modes = [s.mode for s in used.values()]
         if m.t_first_closure is None and any(s.closure for s in used.values()):
             m.t_first_closure = elapsed

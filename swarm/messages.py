@@ -117,6 +117,9 @@ class RobotState(Message, frozen=True):
     battery: Unit = 1.0
     i_plus: RobotKey | None = None
     i_minus: RobotKey | None = None
+    # How often this robot has left TRANSPORT since its task began, by cause (REGRESSION_CAUSES
+    # in swarm/behaviors.py): counters, so a lost message loses nothing.
+    regressions: dict[Literal["global_closure", "no_adjacent", "quorum"], Count] = {}
 
 
 # --- Supervisor --------------------------------------------------------------------------------

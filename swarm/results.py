@@ -117,11 +117,23 @@ def _rate(rows: list[Row]) -> str:
     return f"{k}/{n} | {100 * k / n:.0f} % | {100 * lo:.0f}–{100 * hi:.0f} %"
 
 
+def _causes(rows: list[Row]) -> str:
+    """Regressions by cause, summed: no adjacent neighbour / quorum / global closure."""
+    if not any("regressions_by_cause" in r for r in rows):
+        return "–"
+    totals = [
+        sum((r.get("regressions_by_cause") or {}).get(c, 0) for r in rows)
+        for c in ("no_adjacent", "quorum", "global_closure")
+    ]
+    return " / ".join(str(t) for t in totals)
+
+
 def _cage_cells(rows: list[Row]) -> str:
-    """Regressions (median, mean), overlaps, lost, escapes and how far (max) for a group."""
+    """Regressions (median, mean; by cause), overlaps, lost, escapes and how far (max)."""
     escaped_trials = sum(1 for r in rows if (r.get("escapes") or 0) > 0)
     return (
         f"{_median(rows, 'mode_regressions')} ({_mean_sd(rows, 'mode_regressions', 1)}) "
+        f"| {_causes(rows)} "
         f"| {sum(r['overlaps'] for r in rows)} | {sum(bool(r['escaped']) for r in rows)} "
         f"| {escaped_trials} | {_max(rows, 'max_escape')}"
     )
@@ -143,8 +155,9 @@ def table2_bands_markdown(rows: list[Row]) -> str:
     lines = [
         "| object | band | n | supervisor | trials | success | rate | Wilson 95 % | paper "
         "| Fisher p | t closure (s) | t success (s) | regressions: median (mean ± sd) "
-        "| overlap ticks | lost | trials with escapes | max escape (m) | goal corrections |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
+        "| trials with escapes | max escape (m) | goal corrections |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     key = lambda r: (r["labels"]["object"], r["labels"]["band"], _row_of(r))  # noqa: E731
     for (obj, band, sup), group in sorted(
@@ -198,8 +211,9 @@ def table3_markdown(rows: list[Row]) -> str:
         "| trajectory | supervisor | closure | ċ feed-forward | trials | success | rate "
         "| Wilson 95 % | RMSE nominal (m) | RMSE held (m) | paper 'MSE (m)' | cross-track RMS (m) "
         "| time to goal (s) | nominal time (s) | t closure (s) | regressions: median (mean ± sd) "
-        "| overlap ticks | lost | trials with escapes | max escape (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
+        "| trials with escapes | max escape (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def key(r: Row) -> tuple[Any, ...]:
@@ -228,9 +242,10 @@ def ablation_markdown(rows: list[Row]) -> str:
     """Every deviation from the paper against the defaults, per object, on the same seeds."""
     lines = [
         "| deviation | object | trials | success | rate | Wilson 95 % | Fisher p vs defaults "
-        "| t success (s) | regressions: median (mean ± sd) | overlap ticks | lost "
+        "| t success (s) | regressions: median (mean ± sd) "
+        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
         "| trials with escapes | max escape (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     groups = _group(rows, lambda r: (r["labels"]["deviation"], r["labels"]["object"]))
     order = list(dict.fromkeys(r["labels"]["deviation"] for r in rows))

@@ -60,3 +60,15 @@ def test_unknown_tables_and_missing_files_are_named(tmp_path):
         refresh_doc_tables("<!-- results: table9 x.jsonl -->\n<!-- /results -->", tmp_path)
     with pytest.raises(ValueError, match=r"table2 none\.jsonl: no results file"):
         refresh_doc_tables("<!-- results: table2 none.jsonl -->\n<!-- /results -->", tmp_path)
+
+
+def test_every_table_in_results_md_is_made_from_a_results_file():
+    """No hand-copied table: every Markdown table row lies inside a results block."""
+    inside = False
+    for number, line in enumerate((ROOT / "docs" / "RESULTS.md").read_text().splitlines(), 1):
+        if line.startswith("<!-- results: "):
+            inside = True
+        elif line.startswith("<!-- /results -->"):
+            inside = False
+        elif line.startswith("|"):
+            assert inside, f"docs/RESULTS.md:{number}: a table outside a results block"

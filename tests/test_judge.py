@@ -105,3 +105,15 @@ def test_time_to_goal_against_the_nominal_time():
     # Within eps + l = 0.13 m of the goal from 12.7 s, held 2 s: 10.7 s after the anchor.
     assert judge.metrics.t_goal == pytest.approx(10.7, abs=0.051)
     assert judge.metrics.t_goal_nominal == pytest.approx(10.0)
+
+
+def test_every_regression_the_judge_counts_is_one_a_robot_gave_a_cause_for():
+    from swarm.inprocess import run_inprocess
+    from swarm.scenario import Scenario
+
+    results, _ = run_inprocess(Scenario(robots=5, seed=700_001, duration=60.0), scans=False)
+    causes = results["regressions_by_cause"]
+    assert set(causes) == {"global_closure", "no_adjacent", "quorum"}
+    assert results["mode_regressions"] > 0
+    assert sum(causes.values()) == results["mode_regressions"]
+    assert causes["global_closure"] == 0  # local closure: the supervisor never decided it
