@@ -36,6 +36,12 @@ def toml(data: dict[str, Any]) -> str:
     return "".join(f"{k} = {toml_value(v)}\n" for k, v in data.items())
 
 
+def agent_keys(count: int) -> list[str]:
+    """The keys `SwarmRun.start` gives its agents. A robot's tracker noise comes from a stream
+    keyed by its name, so an in-process run matches this one only with these names."""
+    return [f"r{i:02d}" for i in range(count)]
+
+
 class SwarmRun:
     """Router (already up), world, supervisor and agents of one scenario."""
 
@@ -117,8 +123,8 @@ class SwarmRun:
     def start(self, robots: int) -> None:
         self.start_world()
         self.start_supervisor()
-        for i in range(robots):
-            self.start_agent(f"r{i:02d}")
+        for key in agent_keys(robots):
+            self.start_agent(key)
 
     def kill_agent(self, key: str) -> None:
         self.agents[key].send_signal(signal.SIGKILL)

@@ -19,6 +19,7 @@ from swarm.ros2 import deserialize
 from swarm.scenario import Scenario
 from tests.conftest import free_port
 from tests.fuzzer import Fuzzer
+from tests.swarm_run import agent_keys
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(400)]
 
@@ -28,7 +29,7 @@ TORUS_TO_GOAL = {"object": "torus", "trajectory": "waypoint", "goal": [1.0, 0.6]
 
 def test_fuzzing_every_key_changes_nothing(swarm, procs, router):
     scenario = dict(**TORUS_TO_GOAL, robots=4, clock="lockstep", duration=300.0)
-    expected, _ = run_inprocess(Scenario(**{**scenario, "goal": (1.0, 0.6)}))
+    expected, _ = run_inprocess(Scenario(**{**scenario, "goal": (1.0, 0.6)}), keys=agent_keys(4))
     run = swarm(**scenario)
     session = zenoh.open(bus.client_config(router))
     fuzzer = Fuzzer(session, run.keys, seed=7)
@@ -250,7 +251,7 @@ def test_two_runs_on_one_router_never_meet(swarm):
     scenario = dict(
         object="torus", robots=4, clock="lockstep", seed=3, duration=50.0, trajectory="sinusoidal"
     )
-    alone, _ = run_inprocess(Scenario(**scenario))
+    alone, _ = run_inprocess(Scenario(**scenario), keys=agent_keys(4))
     runs = [swarm(suffix, **scenario) for suffix in ("a", "b")]
     for run in runs:
         run.start(4)

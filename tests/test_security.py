@@ -21,7 +21,7 @@ from swarm.launcher import free_port
 from swarm.messages import ObjectSpec, RobotState, Task, Trajectory, encode
 from swarm.ros2 import deserialize, serialize, type_hash
 from swarm.scenario import Scenario
-from tests.swarm_run import SwarmRun
+from tests.swarm_run import SwarmRun, agent_keys
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]
 
@@ -149,7 +149,7 @@ def test_credentials_publish_only_their_own_keys(pki, procs, tmp_path, run_id):
     scenario = dict(
         object="torus", robots=4, clock="lockstep", seed=3, duration=50.0, trajectory="sinusoidal"
     )
-    alone, _ = run_inprocess(Scenario(**scenario))
+    alone, _ = run_inprocess(Scenario(**scenario), keys=agent_keys(4))
     env = {security.ENV: str(pki / "monitor.toml")}
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv(security.ENV, env[security.ENV])

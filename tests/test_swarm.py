@@ -14,6 +14,7 @@ from swarm.behaviors import Mode
 from swarm.inprocess import run_inprocess
 from swarm.messages import Trajectory
 from swarm.scenario import Scenario
+from tests.swarm_run import agent_keys
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]
 
@@ -118,7 +119,7 @@ def test_six_robots_carry_the_l_to_a_waypoint(swarm):
     alone, _ = run_inprocess(
         Scenario(**{**scenario, "goal": (1.2, 0.6)}),
         scans=False,
-        keys=[f"r{i:02d}" for i in range(6)],  # the names this fixture gives its agents
+        keys=agent_keys(6),  # the names this fixture gives its agents
     )
     for key in ("t_success", "t_first_closure", "goal_corrections", "mode_regressions"):
         assert data[key] == alone[key], key
