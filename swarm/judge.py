@@ -59,6 +59,8 @@ class Metrics:
     escapes: int = 0  # times the object left the disc of ESCAPE_RULE
     max_escape: float = 0.0  # farthest it went beyond that disc's rim (m)
     escape_time: float = 0.0  # simulated seconds it spent outside that disc
+    goal_distance: float | None = None  # the object's distance from the goal, last measured
+    min_goal_distance: float | None = None  # ... and the smallest it got
     regressions_by_robot: dict[str, dict[str, int]] = field(default_factory=dict)
     _outside: bool = False
     _outside_since: float | None = None  # stamp of the last tick measured outside
@@ -80,6 +82,8 @@ class Metrics:
             "max_escape": self.max_escape,
             "escape_time": self.escape_time,
             "escape_rule": ESCAPE_RULE,
+            "goal_distance": self.goal_distance,
+            "min_goal_distance": self.min_goal_distance,
             "mse": float(np.mean(e**2)) if len(e) else None,
             "rmse": rms(e),
             "rmse_nominal": rms(en),
@@ -158,7 +162,10 @@ class Judge:
                 return Verdict("failure", f"object lost by the cage (error {err:.2f} m)")
             goal = final_point(judged)
             assert goal is not None
-            if float(np.hypot(*(obj - goal))) <= self.cage.eps + self.offset:
+            m.goal_distance = float(np.hypot(*(obj - goal)))
+            if m.min_goal_distance is None or m.goal_distance < m.min_goal_distance:
+                m.min_goal_distance = m.goal_distance
+            if m.goal_distance <= self.cage.eps + self.offset:
                 self._near_goal_since = self._near_goal_since or truth.stamp
                 if truth.stamp - self._near_goal_since >= SUCCESS_HOLD_S:
                     m.t_success = elapsed

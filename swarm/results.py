@@ -76,9 +76,9 @@ def _values(rows: Iterable[Row], key: str) -> list[Any]:
     return [r[key] for r in rows if r.get(key) is not None]
 
 
-def _median(rows: Iterable[Row], key: str) -> str:
+def _median(rows: Iterable[Row], key: str, digits: int = 1) -> str:
     vals = _values(rows, key)
-    return f"{statistics.median(vals):.1f}" if vals else "–"
+    return f"{statistics.median(vals):.{digits}f}" if vals else "–"
 
 
 def _mean_sd(rows: Iterable[Row], key: str, digits: int = 3) -> str:
@@ -156,8 +156,9 @@ def table2_bands_markdown(rows: list[Row]) -> str:
         "| object | band | n | supervisor | trials | success | rate | Wilson 95 % | paper "
         "| Fisher p | t closure (s) | t success (s) | regressions: median (mean ± sd) "
         "| regressions: no adjacent / quorum / global | overlap ticks | lost "
-        "| trials with escapes | max escape (m) | goal corrections |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| trials with escapes | max escape (m) | goal corrections "
+        "| failures: final distance to goal (m, median) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     key = lambda r: (r["labels"]["object"], r["labels"]["band"], _row_of(r))  # noqa: E731
     for (obj, band, sup), group in sorted(
@@ -178,7 +179,8 @@ def table2_bands_markdown(rows: list[Row]) -> str:
             f"| {_rate(group)} "
             f"| {'–' if paper is None else f'{100 * paper[0] / paper[1]:.0f} % of {paper[1]}'} "
             f"| {fisher} | {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
-            f"| {_cage_cells(group)} | {sum(r.get('goal_corrections') or 0 for r in group)} |"
+            f"| {_cage_cells(group)} | {sum(r.get('goal_corrections') or 0 for r in group)} "
+            f"| {_median([r for r in group if not r['success']], 'goal_distance', 2)} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -105,6 +105,7 @@ def test_time_to_goal_against_the_nominal_time():
     # Within eps + l = 0.13 m of the goal from 12.7 s, held 2 s: 10.7 s after the anchor.
     assert judge.metrics.t_goal == pytest.approx(10.7, abs=0.051)
     assert judge.metrics.t_goal_nominal == pytest.approx(10.0)
+    assert judge.metrics.goal_distance == judge.metrics.min_goal_distance == pytest.approx(0.0)
 
 
 def test_every_regression_the_judge_counts_is_one_a_robot_gave_a_cause_for():
