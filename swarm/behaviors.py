@@ -1,7 +1,7 @@
 """The caging controller of Fink, Michael & Kumar (RSS 2007): vector fields, quorum, closure, modes.
 
 Pure numerics, no I/O: numpy in, numpy out. Equation numbers refer to the paper; the readings of
-its ambiguous spots are marked [A#] as in `shared/reference/CONTROLLER.md`, each behind a switch in
+its ambiguous spots are marked [A#] as in docs/CONTROLLER.md, each behind a switch in
 `ControllerParams`. Nothing here knows a robot's identity or the team size: neighbours arrive as
 arrays, and their opaque ids serve only to remember who was a quorum neighbour (hysteresis).
 
@@ -40,7 +40,7 @@ class Mode(IntEnum):
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Every tunable of the controller, with CONTROLLER.md's defaults and every [A#] switch.
+    """Every tunable of the controller, with docs/CONTROLLER.md's defaults and every [A#] switch.
 
     Frozen and serialisable (`as_dict`) so a run report records exactly what ran.
     """

@@ -1,8 +1,9 @@
 """The Zenoh bus: session configuration, the key-expression layout, and validated receiving.
 
-Topology (STACK.md): one router per host, every other process a client of it; multicast scouting
-off everywhere; loopback by default; a 1.5 s lease so a hung process's liveliness token goes
-within the swarm's tolerance. Every key lives under `swarm/<run>/`, so concurrent runs never cross.
+Topology (docs/DEPLOYMENT.md): one router per host, every other process a client of it;
+multicast scouting off everywhere; loopback by default; a 1.5 s lease so a hung process's
+liveliness token goes within the swarm's tolerance. Every key lives under `swarm/<run>/`, so
+concurrent runs never cross.
 """
 
 from __future__ import annotations

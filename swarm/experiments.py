@@ -1,4 +1,4 @@
-"""Experiment batches (EXPERIMENTS.md E1–E3): trials, parallel runs, resumable results files.
+"""Experiment batches (docs/EXPERIMENTS.md E1–E3): trials, parallel runs, resumable results files.
 
 A batch is a list of `Trial`s, each a full `Scenario` run by the in-process runner (the real agent,
 world and supervisor code, in lockstep). Finished trials are appended to `results.jsonl` one run
@@ -26,7 +26,7 @@ from swarm.scenario import Scenario
 
 N_TOP = 20  # the paper's largest team
 
-# Table II's bands and the paper's trial counts per band (EXPERIMENTS.md, E1).
+# Table II's bands and the paper's trial counts per band (docs/EXPERIMENTS.md, E1).
 PAPER_TRIALS = {
     ("torus", "small"): 63,
     ("torus", "large"): 40,
@@ -138,7 +138,7 @@ def table2_trials(
     experiment: str = "table2",
 ) -> list[Trial]:
     """E1: n from n_min to 20, equal trials per n within a band, at least the paper's count per
-    band; starts, a 2 m waypoint and a 600 s timeout as in EXPERIMENTS.md. Each supervisor row
+    band; starts, a 2 m waypoint and a 600 s timeout as in docs/EXPERIMENTS.md. Each supervisor row
     runs the same seeds, so the rows differ by the supervisor alone."""
     per_band = per_band or PAPER_TRIALS
     trials = []
@@ -372,7 +372,8 @@ def run_batch(
     )
     failures = 0
     ok = sum(1 for r in load_results(results) if r["id"] in wanted and r["success"])
-    # Spawned workers: no state (or Zenoh runtime) inherited from this process (STACK.md, fork).
+    # Spawned workers: no state (or Zenoh runtime, whose threads do not survive a fork) inherited
+    # from this process.
     # Leaving the `with` terminates them, so Ctrl-C stops a batch at once; finished trials stay.
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
         try:

@@ -32,7 +32,8 @@ log = logging.getLogger("swarm.launcher")
 
 
 def free_port() -> int:
-    """A free TCP port below the ephemeral range (STACK.md)."""
+    """A free TCP port below Linux's ephemeral range (32768-60999), so no client socket takes it
+    between this check and the listener's bind."""
     for port in range(17000 + os.getpid() % 5000, 32000):
         with socket.socket() as s:
             try:

@@ -22,7 +22,7 @@ PAPER_TABLE2 = {
     ("L", "small"): 1.00,
     ("L", "large"): 0.95,
 }
-# The paper's trial counts per band (EXPERIMENTS.md, E1); its successes are rate × trials.
+# The paper's trial counts per band (docs/EXPERIMENTS.md, E1); its successes are rate × trials.
 PAPER_TRIALS = {
     ("torus", "small"): 63,
     ("torus", "large"): 40,

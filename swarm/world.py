@@ -4,7 +4,8 @@ No I/O: `world_server.py` serves this over Zenoh, and tests or an in-process run
 directly. Top-down, no gravity. A robot is an 8 kg disc (the 0.30 m fender) pulled by a kinematic
 control body through force- and torque-capped joints, so it tracks (v, ω) like a differential
 drive and stalls against a load heavier than its ≈ 55 N of traction. The object slides on the
-floor with Coulomb friction μ m g (a pivot and a gear joint to the static body, STACK.md).
+floor with Coulomb friction μ m g (a pivot and a gear joint to the static body, force-capped:
+pymunk has no ground friction in a top-down world).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ OBJECT_CATEGORY = 0b10
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """The SCARAB as the simulator builds it (CONTROLLER.md, Parameters)."""
+    """The SCARAB as the simulator builds it (docs/CONTROLLER.md, the robot)."""
 
     radius: float = 0.15  # fender
     mass: float = 8.0

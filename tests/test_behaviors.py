@@ -1,4 +1,4 @@
-"""E0: the controller's equations, quorum, closure and mode rules (EXPERIMENTS.md)."""
+"""E0: the controller's equations, quorum, closure and mode rules (docs/EXPERIMENTS.md)."""
 
 import math
 
