@@ -319,3 +319,60 @@ class Inbox(Generic[T]):
 
 def payload_of(sample: zenoh.Sample) -> bytes:
     return sample.payload.to_bytes()
+
+
+@dataclass
+class Freshness:
+    """Which messages on one key are news: one rule for every counter a receiver orders by
+    (sequence numbers, ticks, stamps).
+
+    A message is news when its publisher is the one believed so far and its counter moved ahead
+    by at most `window` (or stayed put, with `repeats`, for re-broadcasts). Anything else is held,
+    not believed: a jump beyond the window, or a message from another publisher (a restarted
+    process, or a forger), becomes the newest only once the same publisher confirms it with a
+    second message within the window of the first. So one forged message with a huge counter
+    never takes a key over. Publishers name themselves by Zenoh's source info (`source_of`);
+    without it every sender counts as the same one and the window alone protects the key.
+    """
+
+    window: float
+    repeats: bool = False
+    last: float | None = None
+    source: str | None = None
+    _held: tuple[str | None, float] | None = None
+
+    def check(self, counter: float, source: str | None = None) -> str | None:
+        """None if the message is news (its counter is now the newest); otherwise why not."""
+        if self.last is None:
+            self.last, self.source = counter, source
+            return None
+        if source == self.source and self._ahead(self.last, counter):
+            self.last, self._held = counter, None
+            return None
+        held = self._held
+        if held is not None and held[0] == source and self._ahead(held[1], counter):
+            self.last, self.source, self._held = counter, source, None
+            return None
+        if source == self.source and counter <= self.last:
+            return f"stale: {counter:g} after {self.last:g}"
+        self._held = (source, counter)
+        if source == self.source:
+            return (
+                f"held: {counter:g} jumps ahead of {self.last:g} by more than {self.window:g}; "
+                "believed once its publisher confirms it"
+            )
+        return f"held: {counter:g} from another publisher; believed once it confirms it"
+
+    def forget(self) -> None:
+        """The publisher is gone (its liveliness token went): the next one starts fresh."""
+        self.last, self.source, self._held = None, None, None
+
+    def _ahead(self, base: float, counter: float) -> bool:
+        step = counter - base
+        return 0 < step <= self.window or (self.repeats and step == 0)
+
+
+def source_of(sample: zenoh.Sample) -> str | None:
+    """The publishing entity a sample names (Zenoh's source info), if its sender set one."""
+    info = sample.source_info
+    return None if info is None else str(info.source_id)

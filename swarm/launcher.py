@@ -21,7 +21,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import msgspec
 import zenoh
 
 from swarm import bus, security
@@ -29,6 +28,37 @@ from swarm.messages import LauncherCommand, TaskStatus
 from swarm.scenario import Scenario
 
 log = logging.getLogger("swarm.launcher")
+
+
+class StatusBoard:
+    """The supervisor's latest status, for the launcher's live line. A malformed status is
+    counted and logged, never raised; an old one replayed (or a forged jump ahead) never shows
+    as current (`bus.Freshness` on its simulated time)."""
+
+    WINDOW_S = 600.0  # simulated seconds a status may move ahead of the last believed one
+
+    def __init__(self) -> None:
+        self.inbox = bus.Inbox(TaskStatus, "up")
+        self.freshness = bus.Freshness(self.WINDOW_S, repeats=True)
+        self.latest: TaskStatus | None = None
+
+    def __bool__(self) -> bool:
+        return self.latest is not None
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        key_expr = str(sample.key_expr)
+        msg = self.inbox.decode(key_expr, bus.payload_of(sample))
+        if msg is not None:
+            self.offer(key_expr, msg, bus.source_of(sample))
+
+    def offer(self, key_expr: str, msg: TaskStatus, source: str | None = None) -> bool:
+        """Take `msg` if it is news; returns whether it was."""
+        why = self.freshness.check(msg.stamp, source)
+        if why is not None:
+            self.inbox.reject(key_expr, "not news", why)
+            return False
+        self.latest = msg
+        return True
 
 
 def free_port() -> int:
@@ -234,8 +264,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         f"object {sc.object}, clock {sc.clock}, seed {sc.seed}, HAL {plan.hal}; logs in {folder}",
         flush=True,
     )
-    status: list[TaskStatus] = []
-    decoder = msgspec.msgpack.Decoder(TaskStatus)
+    status = StatusBoard()
     session = None
     world_args = ["world", *common, "--supervised"]
     agent_extra: list[str] = []
@@ -266,9 +295,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
             if msg is not None:
                 requests.append(msg)
 
-        sub = session.declare_subscriber(
-            bus.Keys(run).status, lambda s: status.append(decoder.decode(s.payload.to_bytes()))
-        )
+        sub = session.declare_subscriber(bus.Keys(run).status, status.on_sample)
         req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
         ready = session.liveliness().declare_token(bus.Keys(run).launcher_alive)
         if "world" in roles:
@@ -328,7 +355,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                     add_agent()
                     print(f"started {agents[-1]}", flush=True)
                 elif msg.action == "object":
-                    phase = status[-1].phase if status else "idle"
+                    phase = status.latest.phase if status else "idle"
                     if phase != "idle" or not msg.object:
                         log.warning(
                             "object change refused: only before the start (phase %s)", phase
@@ -351,12 +378,12 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                     print(f"stopped {running[-1]}", flush=True)
             if "supervisor" in roles and group.procs["supervisor"].poll() is not None:
                 break
-            ended = bool(status) and status[-1].phase in ("success", "failure", "aborted")
+            ended = bool(status) and status.latest.phase in ("success", "failure", "aborted")
             if ended and "supervisor" not in roles and exit_when_done:
-                print(f"task ended: {status[-1].phase}", flush=True)
+                print(f"task ended: {status.latest.phase}", flush=True)
                 break
             if not announced_end and ended:
-                print(f"task ended: {status[-1].phase}; Ctrl-C to stop everything", flush=True)
+                print(f"task ended: {status.latest.phase}; Ctrl-C to stop everything", flush=True)
                 announced_end = True
             dead = [
                 n
@@ -367,7 +394,8 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                 log.error("%s exited (see its log in %s); stopping the run", dead, folder)
                 break
             if time.monotonic() - last_print >= 1.0 and status:
-                s = status[-1]
+                s = status.latest
+                assert s is not None
                 modes = " ".join(f"{k}={v}" for k, v in sorted(s.modes.items()))
                 err = f"{s.tracking_error:.3f}" if s.tracking_error is not None else "-"
                 print(
@@ -383,8 +411,9 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         for entity in (sub, req_sub, ready):
             entity.undeclare()
     finally:
-        if "supervisor" not in roles and status:
-            print(f"last status: {status[-1].phase} at t={status[-1].stamp:.1f} s", flush=True)
+        if "supervisor" not in roles and status.latest is not None:
+            last = status.latest
+            print(f"last status: {last.phase} at t={last.stamp:.1f} s", flush=True)
         group.stop(["supervisor"], grace=10.0)
         group.stop([n for n in group.procs if n.startswith(("agent", "dashboard"))])
         group.stop(["world", "tracker"])
@@ -410,6 +439,6 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         print(f"report: {report}")
         return 0 if data.get("success") else 1
     if "supervisor" not in roles:
-        return 0 if status and status[-1].phase == "success" else 1
+        return 0 if status and status.latest.phase == "success" else 1
     print("no report was written (interrupted?)")
     return 1
