@@ -86,17 +86,21 @@ class AgentCore:
         self.cage: Cage | None = None
         self._tasks: dict[int, tuple[Task, Cage]] = {}  # recent tasks by seq (lockstep picks one)
         self.heard: dict[str, _Heard] = {}
+        self._fresh: dict[str, bus.Freshness] = {}  # per neighbour, by its state's seq
+        self._task_fresh = bus.freshness("Task")
         self._seq = 0
         self._last_flag = "idle"
 
     # --- inputs ------------------------------------------------------------------------------
 
-    def accept_task(self, task: Task) -> str | None:
-        """Take a broadcast task; returns why it was rejected, or None (also for a repeat)."""
+    def accept_task(self, task: Task, source: str | None = None) -> str | None:
+        """Take a broadcast task from `source` (its publisher, `bus.source_of`); returns why it
+        was rejected, or None (also for a repeat)."""
         if task.object.d_max < task.object.d_min:
             return "d_max < d_min"
-        if self.task is not None and task.seq < self.task.seq:
-            return f"stale: seq {task.seq} < {self.task.seq}"
+        why = self._task_fresh.check(task.seq, source)
+        if why is not None:
+            return why
         if self.task is not None and task.seq == self.task.seq:
             return None  # the supervisor's periodic re-broadcast
         try:
@@ -124,21 +128,29 @@ class AgentCore:
             return self.task, self.cage
         return self._tasks[max(usable)]
 
-    def hear(self, robot: str, state: RobotState, received: float) -> str | None:
-        """A neighbour's published state; returns why it is stale, or None."""
+    def hear(
+        self, robot: str, state: RobotState, received: float, source: str | None = None
+    ) -> str | None:
+        """A neighbour's published state from `source` (its publisher); returns why it is not
+        news, or None."""
         if robot == self.key:
             return "own state"
         prev = self.heard.get(robot)
         if prev is not None and state.seq == prev.state.seq and state == prev.state:
             return None  # the same message by a second subscription (neighbour cells)
-        if prev is not None and state.seq <= prev.state.seq:
-            return f"seq {state.seq} <= {prev.state.seq}"
+        fresh = self._fresh.get(robot)
+        if fresh is None:
+            fresh = self._fresh[robot] = bus.freshness("RobotState")
+        why = fresh.check(state.seq, source)
+        if why is not None:
+            return why
         self.heard[robot] = _Heard(state, received, prev.state if prev else None)
         return None
 
     def forget(self, robot: str) -> None:
-        """A neighbour's liveliness token went away."""
+        """A neighbour's liveliness token went away: if it comes back, it starts fresh."""
         self.heard.pop(robot, None)
+        self._fresh.pop(robot, None)
 
     def missing(self, frame: SensorFrame) -> list[str]:
         """Lockstep: robots the frame expects whose state for the previous tick is not in."""
@@ -290,9 +302,9 @@ class Agent:
         if state is None:
             return
         with self._cond:
-            why = self.core.hear(robot, state, time.monotonic())
+            why = self.core.hear(robot, state, time.monotonic(), bus.source_of(sample))
             if why is not None:
-                self.state_inbox.reject(key_expr, "stale", why)
+                self.state_inbox.reject(key_expr, why.split(":")[0], why)
                 return
             self._cond.notify_all()
 
@@ -302,19 +314,19 @@ class Agent:
                 self.core.forget(bus.Keys.robot_of(str(sample.key_expr)))
 
     def _on_task(self, sample: zenoh.Sample) -> None:
-        self._accept_task(str(sample.key_expr), bus.payload_of(sample))
+        self._accept_task(str(sample.key_expr), bus.payload_of(sample), bus.source_of(sample))
 
-    def _accept_task(self, key_expr: str, payload: bytes) -> None:
+    def _accept_task(self, key_expr: str, payload: bytes, source: str | None = None) -> None:
         task = self.task_inbox.decode(key_expr, payload)
         if task is None:
             return
         with self._cond:
-            why = self.core.accept_task(task)
+            why = self.core.accept_task(task, source)
             if why is not None:
-                if why.startswith("stale: "):
-                    self.task_inbox.reject(key_expr, "stale", why.removeprefix("stale: "))
-                else:
-                    self.task_inbox.reject(key_expr, "invalid", why)
+                kind = why.split(":")[0]
+                self.task_inbox.reject(
+                    key_expr, kind if kind in ("stale", "held") else "invalid", why
+                )
                 return
             self._cond.notify_all()
 
@@ -363,7 +375,8 @@ class Agent:
         if self.state_cells:
             self._publish_by_cell(state, frame.lockstep)
         else:
-            self._publisher(frame.lockstep).put(encode(state))
+            pub = self._publisher(frame.lockstep)
+            pub.put(encode(state), source_info=bus.named(pub, state.seq))
         if command is None:
             self.hal.stop()
         else:
@@ -395,6 +408,8 @@ class Agent:
             encode(state),
             congestion_control=_congestion(lockstep),
             express=True,
+            # The own-key publisher names this robot's states on every key they go out on.
+            source_info=bus.named(self._publisher(lockstep), state.seq),
         )
 
     def _publisher(self, lockstep: bool) -> zenoh.Publisher:

@@ -331,8 +331,9 @@ class Freshness:
     not believed: a jump beyond the window, or a message from another publisher (a restarted
     process, or a forger), becomes the newest only once the same publisher confirms it with a
     second message within the window of the first. So one forged message with a huge counter
-    never takes a key over. Publishers name themselves by Zenoh's source info (`source_of`);
-    without it every sender counts as the same one and the window alone protects the key.
+    never takes a key over. Publishers name themselves by Zenoh's source info (`source_of`,
+    `named`); until one does (query replies carry none, nor does the in-process runner) the
+    window alone decides.
     """
 
     window: float
@@ -346,11 +347,17 @@ class Freshness:
         if self.last is None:
             self.last, self.source = counter, source
             return None
-        if source == self.source and self._ahead(self.last, counter):
-            self.last, self._held = counter, None
-            return None
+        if source == self.source or self.source is None:
+            if self._ahead(self.last, counter):
+                # While no publisher has named itself the window alone decides; the first one
+                # that names itself then holds the key.
+                self.last, self.source, self._held = counter, source, None
+                return None
         held = self._held
-        if held is not None and held[0] == source and self._ahead(held[1], counter):
+        # Only a publisher that names itself takes a named key over: replays and forgeries sent
+        # without source info never confirm one another.
+        named = source is not None or self.source is None
+        if named and held is not None and held[0] == source and self._ahead(held[1], counter):
             self.last, self.source, self._held = counter, source, None
             return None
         if source == self.source and counter <= self.last:
@@ -370,6 +377,29 @@ class Freshness:
     def _ahead(self, base: float, counter: float) -> bool:
         step = counter - base
         return 0 < step <= self.window or (self.repeats and step == 0)
+
+
+# How far each kind's counter may move ahead between two messages of one publisher before the
+# jump must be confirmed (`Freshness`), and whether a repeat is news (re-broadcasts).
+FRESHNESS: dict[str, tuple[float, bool]] = {
+    "RobotState": (100_000, False),  # seq, one per control period: 83 min at 20 Hz
+    "MotorCommand": (100_000, False),  # seq, one per command
+    "Task": (1_000, True),  # seq, one per change; re-broadcast every second
+    "SupervisorAck": (100_000, True),  # the tick judged; re-sent every second in lockstep
+    "TaskStatus": (600.0, True),  # simulated time
+}
+
+
+def freshness(kind: str) -> Freshness:
+    """A new `Freshness` for one key carrying messages of `kind` (a name in FRESHNESS)."""
+    window, repeats = FRESHNESS[kind]
+    return Freshness(window, repeats)
+
+
+def named(publisher: zenoh.Publisher, sn: int) -> zenoh.SourceInfo:
+    """Source info naming `publisher` (its Zenoh entity) for a message with sequence number sn.
+    Zenoh's field is 32 bits wide; receivers order by the message's own counter, not by it."""
+    return zenoh.SourceInfo(publisher.id, sn & 0xFFFF_FFFF)
 
 
 def source_of(sample: zenoh.Sample) -> str | None:

@@ -35,11 +35,9 @@ class StatusBoard:
     counted and logged, never raised; an old one replayed (or a forged jump ahead) never shows
     as current (`bus.Freshness` on its simulated time)."""
 
-    WINDOW_S = 600.0  # simulated seconds a status may move ahead of the last believed one
-
     def __init__(self) -> None:
         self.inbox = bus.Inbox(TaskStatus, "up")
-        self.freshness = bus.Freshness(self.WINDOW_S, repeats=True)
+        self.freshness = bus.freshness("TaskStatus")
         self.latest: TaskStatus | None = None
 
     def __bool__(self) -> bool:

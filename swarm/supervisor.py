@@ -415,6 +415,10 @@ class Supervisor(SupervisorCore):
         self._history: dict[str, list[RobotState]] = {}  # last states per robot (lockstep)
         self._state_cond = threading.Condition(self._lock)
         self._status_seq = 0
+        self._fresh: dict[str, bus.Freshness] = {}  # per robot, by its state's seq
+        # Publishers that name the supervisor's tasks and acks (`bus.named`), declared by `run`.
+        self._task_pub: zenoh.Publisher | None = None
+        self._ack_pub: zenoh.Publisher | None = None
 
     def _announce(self, task: Task) -> None:
         # Lockstep (or not known yet): BLOCK, every robot must have it for its tick. Realtime:
@@ -428,7 +432,11 @@ class Supervisor(SupervisorCore):
             congestion_control=zenoh.CongestionControl.DROP
             if self._clock == "realtime"
             else zenoh.CongestionControl.BLOCK,
+            source_info=self._named(self._task_pub, task.seq),
         )
+
+    def _named(self, pub: zenoh.Publisher | None, sn: int) -> zenoh.SourceInfo | None:
+        return None if pub is None else bus.named(pub, sn)
 
     # --- bus ---------------------------------------------------------------------------------
 
@@ -460,9 +468,12 @@ class Supervisor(SupervisorCore):
             return
         robot = bus.Keys.robot_of(key_expr)
         with self._lock:
-            prev = self.states.get(robot)
-            if prev is not None and state.seq <= prev.seq:
-                self.state_inbox.reject(key_expr, "stale", f"seq {state.seq} <= {prev.seq}")
+            fresh = self._fresh.get(robot)
+            if fresh is None:
+                fresh = self._fresh[robot] = bus.freshness("RobotState")
+            why = fresh.check(state.seq, bus.source_of(sample))
+            if why is not None:
+                self.state_inbox.reject(key_expr, why.split(":")[0], why)
                 return
             self.states[robot] = state
             hist = self._history.setdefault(robot, [])
@@ -478,6 +489,7 @@ class Supervisor(SupervisorCore):
             else:
                 self.alive.discard(robot)
                 self.states.pop(robot, None)
+                self._fresh.pop(robot, None)  # if it comes back, it starts fresh
 
     def _on_control(self, sample: zenoh.Sample) -> None:
         msg = self.control_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
@@ -525,6 +537,7 @@ class Supervisor(SupervisorCore):
             encode(SupervisorAck(judged=judged, task_seq=self.task.seq)),
             congestion_control=zenoh.CongestionControl.BLOCK,
             express=True,
+            source_info=self._named(self._ack_pub, judged + 1),
         )
 
     def status(self) -> TaskStatus:
@@ -593,7 +606,11 @@ class Supervisor(SupervisorCore):
         """Serve until `stop`, or until `linger` seconds after the task ended (`on_done` is
         called once, when it ends)."""
         self.resume_task_in_force()  # before our own queryable exists, so only robots answer
+        self._task_pub = self.session.declare_publisher(self.keys.task)
+        self._ack_pub = self.session.declare_publisher(self.keys.supervisor_ack)
         entities = [
+            self._task_pub,
+            self._ack_pub,
             self.session.declare_queryable(self.keys.task, self._on_task_query),
             self.session.declare_subscriber(self.keys.truth, self._on_truth),
             self.session.declare_subscriber(self.keys.all_states, self._on_state),
@@ -630,7 +647,11 @@ class Supervisor(SupervisorCore):
                     last_status = wall
                 if wall - last_rebroadcast >= 1.0:
                     # Re-broadcast so a robot that missed a change catches up (same seq: no-op).
-                    self.session.put(self.keys.task, encode(self.task))
+                    self.session.put(
+                        self.keys.task,
+                        encode(self.task),
+                        source_info=self._named(self._task_pub, self.task.seq),
+                    )
                     if self._clock != "realtime":
                         self._ack(self._judged)  # for a world that subscribed after the last ack
                     last_rebroadcast = wall

@@ -95,6 +95,8 @@ class WorldServer:
         self.supervisor_present = False
         self.events: queue.Queue[tuple[str, str, Pose2D | None]] = queue.Queue()
         self.latest: dict[str, _Latest] = {}
+        self._cmd_fresh: dict[str, bus.Freshness] = {}  # per robot, by its command's seq
+        self._ack_fresh = bus.freshness("SupervisorAck")  # by the tick judged
         self.answered: set[str] = set()  # robots that answered the current lockstep tick
         self.dropped: list[str] = []
         self.epoch = uuid.uuid4().hex[:12]  # tells a restarted world server from this one
@@ -135,9 +137,12 @@ class WorldServer:
                 self.unknown_robot += 1
                 self.cmd_inbox.reject(key_expr, "unknown robot", robot)
                 return
-            prev = self.latest.get(robot)
-            if prev is not None and cmd.seq <= prev.cmd.seq:
-                self.cmd_inbox.reject(key_expr, "stale", f"seq {cmd.seq} <= {prev.cmd.seq}")
+            fresh = self._cmd_fresh.get(robot)
+            if fresh is None:
+                fresh = self._cmd_fresh[robot] = bus.freshness("MotorCommand")
+            why = fresh.check(cmd.seq, bus.source_of(sample))
+            if why is not None:
+                self.cmd_inbox.reject(key_expr, why.split(":")[0], why)
                 return
             now = time.monotonic()
             self.latest[robot] = _Latest(cmd, now)
@@ -162,10 +167,9 @@ class WorldServer:
         if ack is None:
             return
         with self._cond:
-            if ack.judged < self.judged:
-                self.ack_inbox.reject(
-                    str(sample.key_expr), "stale", f"judged {ack.judged} < {self.judged}"
-                )
+            why = self._ack_fresh.check(ack.judged + 1, bus.source_of(sample))
+            if why is not None:
+                self.ack_inbox.reject(str(sample.key_expr), why.split(":")[0], why)
                 return
             self.judged, self.task_seq = ack.judged, ack.task_seq
             self._cond.notify_all()
@@ -173,6 +177,8 @@ class WorldServer:
     def _on_supervisor_alive(self, sample: zenoh.Sample) -> None:
         with self._cond:
             self.supervisor_present = sample.kind == zenoh.SampleKind.PUT
+            if not self.supervisor_present:
+                self._ack_fresh.forget()  # a restarted supervisor starts fresh
             if not self.supervisor_present and self.clock == "lockstep" and self.supervised:
                 log.warning("supervisor gone: lockstep goes on without its acks")
             self._cond.notify_all()
@@ -229,6 +235,7 @@ class WorldServer:
                     log.info("robot %s is back within the grace period; its body stays", robot)
                     with self._cond:
                         self.latest.pop(robot, None)  # a restarted agent counts from 1 again
+                        self._cmd_fresh.pop(robot, None)
                 if robot not in self.world.robots and robot not in [j[0] for j in joins]:
                     joins.append((robot, pose))
             elif kind == "leave" and not self.remove_departed:
@@ -261,6 +268,7 @@ class WorldServer:
         with self._cond:
             self.world.remove_robot(robot)
             self.latest.pop(robot, None)
+            self._cmd_fresh.pop(robot, None)
             self.answered.discard(robot)
         pub = self._publishers.pop(robot, None)
         if pub is not None:

@@ -2,6 +2,7 @@
 come from one."""
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -72,3 +73,13 @@ def test_every_table_in_results_md_is_made_from_a_results_file():
             inside = False
         elif line.startswith("|"):
             assert inside, f"docs/RESULTS.md:{number}: a table outside a results block"
+
+
+def test_every_success_count_the_text_cites_is_in_a_table():
+    """The prose of RESULTS.md cites counts (k/n) only as the tables give them."""
+    lines = (ROOT / "docs" / "RESULTS.md").read_text().splitlines()
+    tables = "\n".join(line for line in lines if line.startswith("|"))
+    cells = set(re.findall(r"\| (\d+/\d+) \|", tables))
+    prose = "\n".join(line for line in lines if not line.startswith("|"))
+    for count in re.findall(r"(?<![\w/.])(\d+/\d+)(?![\w/])", prose):
+        assert count in cells, f"docs/RESULTS.md cites {count}, which no table holds"

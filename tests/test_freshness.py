@@ -88,3 +88,24 @@ def test_the_status_line_survives_garbage_and_ignores_replays_and_forged_jumps(c
     board.on_sample(_Sample(encode(_status(200.0, 40, "success"))))
     assert board.latest.phase == "success"
     assert board.inbox.rejected["TaskStatus not news"] == 2
+
+
+def test_anonymous_first_then_named_publishers_hold_the_key():
+    """A task first read from a query reply (no source info), then broadcast by the supervisor's
+    publisher: the broadcast is believed at once; anonymous messages after it are held."""
+    f = Freshness(window=100, repeats=True)
+    assert f.check(7, None) is None
+    assert f.check(8, REAL) is None and f.source == REAL
+    assert f.check(9, None) is not None
+    assert f.check(9, REAL) is None
+
+
+def test_anonymous_replays_never_confirm_one_another():
+    """The fuzzer's replays of old real messages, sent without source info, one after another:
+    none is believed while the real publisher, which names itself, holds the key."""
+    f = Freshness(window=100)
+    for seq in range(1, 50):
+        assert f.check(seq, REAL) is None
+    for old in range(10, 40):
+        assert f.check(old, None) is not None, old
+    assert f.check(50, REAL) is None and f.source == REAL

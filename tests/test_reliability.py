@@ -14,7 +14,7 @@ from swarm import bus
 from swarm.behaviors import Mode
 from swarm.hal import ros_interface as ri
 from swarm.inprocess import run_inprocess
-from swarm.messages import MotorCommand
+from swarm.messages import MotorCommand, SupervisorAck, encode
 from swarm.ros2 import deserialize
 from swarm.scenario import Scenario
 from tests.conftest import free_port
@@ -86,7 +86,7 @@ def test_fuzzing_every_key_changes_nothing(swarm, procs, router):
     for what in (
         "MotorCommand malformed",
         "MotorCommand invalid",
-        "MotorCommand stale",
+        "MotorCommand held",  # replays, sent without the HAL's source info (bus.Freshness)
         "MotorCommand payload too large",
         "WorldCommand invalid",
         "SupervisorAck invalid",
@@ -95,8 +95,8 @@ def test_fuzzing_every_key_changes_nothing(swarm, procs, router):
     agent_log = procs.log("agent-r01")
     for pattern in (
         r"dropped SensorFrame on \S+/robot/r01/sensors \((malformed|invalid|stale)",
-        r"dropped RobotState on \S+/robot/r0\d/state \((malformed|invalid|stale)",
-        r"dropped Task on \S+/task \((malformed|invalid|stale)",
+        r"dropped RobotState on \S+/robot/r0\d/state \((malformed|invalid|stale|held)",
+        r"dropped Task on \S+/task \((malformed|invalid|stale|held)",
     ):
         assert re.search(pattern, agent_log), pattern
     supervisor_log = procs.log(f"supervisor-{run.run}")
@@ -272,3 +272,31 @@ def test_a_robot_added_mid_task_joins_the_cage(swarm):
     modes = {s.mode for k, s in run.states if k == "r06"}
     assert Mode.TRANSPORT in modes, modes  # it found the cage, joined it and carried
     print(f"r06 joined at t={joined_at:.1f} s; success at {data['t_success']:.1f} s")
+
+
+def test_one_forged_message_takes_no_key_over(swarm, session):
+    """With security off, one schema-valid message with a huge counter on each of the keys that
+    order by one (the supervisor's ack, a robot's state, the task) changes nothing: each run is
+    the run it is undisturbed (bus.Freshness holds the jump until its publisher confirms it)."""
+    scenario = dict(
+        object="torus", robots=4, clock="lockstep", seed=3, duration=50.0, trajectory="sinusoidal"
+    )
+    alone, _ = run_inprocess(Scenario(**scenario), keys=agent_keys(4))
+    runs = {name: swarm(name, **scenario) for name in ("ack", "state", "task")}
+    for run in runs.values():
+        run.start(4)
+    for run in runs.values():
+        run.wait_for(lambda run=run: len(run.states) > 40 and run.tasks, 60, "robots stepping")
+    huge = 2**62
+    task = runs["task"].tasks[-1]
+    forged_task = msgspec.structs.replace(task, seq=huge, flag="abort")
+    state = next(s for k, s in runs["state"].states if k == "r01")
+    session.put(runs["ack"].keys.supervisor_ack, encode(SupervisorAck(judged=huge, task_seq=1)))
+    session.put(runs["state"].keys.state("r01"), encode(msgspec.structs.replace(state, seq=huge)))
+    session.put(runs["task"].keys.task, encode(forged_task))
+    for name, run in runs.items():
+        data = run.wait_report(200)
+        for key in ("phase", "t_first_closure", "rmse", "mode_regressions", "sim_time"):
+            assert data[key] == pytest.approx(alone[key]), (name, key)
+    # The forged state reached the supervisor too, which held it and said so.
+    assert runs["state"].wait_report(1)["rejected"].get("RobotState held", 0) >= 1

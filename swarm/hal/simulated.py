@@ -70,7 +70,10 @@ class SimulatedHAL(RobotHAL):
         v, w = self.limits.saturate(v, w)
         self._seq += 1
         tick = self._frame.tick if self._frame is not None else 0
-        self._cmd.put(encode(MotorCommand(seq=self._seq, tick=tick, v=v, w=w)))
+        self._cmd.put(
+            encode(MotorCommand(seq=self._seq, tick=tick, v=v, w=w)),
+            source_info=bus.named(self._cmd, self._seq),
+        )
         return v, w
 
     def close(self) -> None:
