@@ -375,33 +375,41 @@ def run_batch(
     # Spawned workers: no state (or Zenoh runtime, whose threads do not survive a fork) inherited
     # from this process.
     # Leaving the `with` terminates them, so Ctrl-C stops a batch at once; finished trials stay.
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        try:
-            for trial, row, error in pool.imap_unordered(
-                _guarded_trial, [(t, traces) for t in todo]
-            ):
-                if row is None:
-                    failures += 1
-                    print(f"trial {trial.id} crashed: {error}", file=sys.stderr)
-                    continue
-                _append(results, row)
-                ok += bool(row["success"])
-                bar.update(1)
-                bar.set_postfix(ok=ok)
-        finally:
-            bar.close()
-    _append(
-        folder / "batches.jsonl",
-        {
-            "experiment": trials[0].experiment if trials else "",
-            "trials": len(trials),
-            "ran": len(todo) - failures,
-            "crashed": failures,
-            "workers": workers,
-            "seeds": seeds,  # the seed block (SEED_BLOCKS) the trials drew from
-            "seed_base": SEED_BLOCKS.get(seeds or ""),
-            "wall_time": time.monotonic() - t0,
-            "machine": where,
-        },
-    )
+    ran = 0
+    interrupted = True
+    try:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            try:
+                for trial, row, error in pool.imap_unordered(
+                    _guarded_trial, [(t, traces) for t in todo]
+                ):
+                    if row is None:
+                        failures += 1
+                        print(f"trial {trial.id} crashed: {error}", file=sys.stderr)
+                        continue
+                    _append(results, row)
+                    ran += 1
+                    ok += bool(row["success"])
+                    bar.update(1)
+                    bar.set_postfix(ok=ok)
+            finally:
+                bar.close()
+        interrupted = False
+    finally:
+        # Recorded even when interrupted: the trials it appended ran on this commit.
+        _append(
+            folder / "batches.jsonl",
+            {
+                "experiment": trials[0].experiment if trials else "",
+                "trials": len(trials),
+                "ran": ran,
+                "crashed": failures,
+                "interrupted": interrupted,
+                "workers": workers,
+                "seeds": seeds,  # the seed block (SEED_BLOCKS) the trials drew from
+                "seed_base": SEED_BLOCKS.get(seeds or ""),
+                "wall_time": time.monotonic() - t0,
+                "machine": where,
+            },
+        )
     return [r for r in load_results(results) if r["id"] in wanted]

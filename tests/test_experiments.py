@@ -149,6 +149,9 @@ def test_table2_smoke_run_resumes_after_interruption(tmp_path):
     assert (out / "success_vs_n.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     batches = [json.loads(line) for line in (out / "batches.jsonl").read_text().splitlines()]
     assert batches[-1]["ran"] == 4 - len(first) and batches[-1]["machine"]["cpus"] >= 1
+    # The interrupted batch is on record too, with what it ran.
+    assert batches[-2]["interrupted"] and batches[-2]["ran"] == len(first)
+    assert not batches[-1]["interrupted"]
     assert batches[-1]["seeds"] == "evaluation"  # the default block of table2
     assert all(r["seed"] > ex.seed_base("evaluation") for r in rows)
 
