@@ -86,7 +86,7 @@ class AgentCore:
         self.cage: Cage | None = None
         self._tasks: dict[int, tuple[Task, Cage]] = {}  # recent tasks by seq (lockstep picks one)
         self.heard: dict[str, _Heard] = {}
-        self._fresh: dict[str, bus.Freshness] = {}  # per neighbour, by its state's seq
+        self._fresh = bus.FreshnessBook("RobotState")  # per neighbour, by its state's seq
         self._task_fresh = bus.freshness("Task")
         self._seq = 0
         self._last_flag = "idle"
@@ -138,10 +138,7 @@ class AgentCore:
         prev = self.heard.get(robot)
         if prev is not None and state.seq == prev.state.seq and state == prev.state:
             return None  # the same message by a second subscription (neighbour cells)
-        fresh = self._fresh.get(robot)
-        if fresh is None:
-            fresh = self._fresh[robot] = bus.freshness("RobotState")
-        why = fresh.check(state.seq, source)
+        why = self._fresh.check(robot, state.seq, source)
         if why is not None:
             return why
         self.heard[robot] = _Heard(state, received, prev.state if prev else None)
@@ -150,7 +147,7 @@ class AgentCore:
     def forget(self, robot: str) -> None:
         """A neighbour's liveliness token went away: if it comes back, it starts fresh."""
         self.heard.pop(robot, None)
-        self._fresh.pop(robot, None)
+        self._fresh.forget(robot)
 
     def missing(self, frame: SensorFrame) -> list[str]:
         """Lockstep: robots the frame expects whose state for the previous tick is not in."""
@@ -304,7 +301,7 @@ class Agent:
         with self._cond:
             why = self.core.hear(robot, state, time.monotonic(), bus.source_of(sample))
             if why is not None:
-                self.state_inbox.reject(key_expr, why.split(":")[0], why)
+                self.state_inbox.reject_stale(key_expr, why)
                 return
             self._cond.notify_all()
 

@@ -296,6 +296,11 @@ class Inbox(Generic[T]):
             self.reject(key_expr, "malformed", str(exc))
         return None
 
+    def reject_stale(self, key_expr: str, why: str) -> None:
+        """Count and log a message `Freshness` did not believe, under its verdict's first word
+        (stale, held)."""
+        self.reject(key_expr, why.split(":")[0], why)
+
     def reject(self, key_expr: str, reason: str, detail: str = "") -> None:
         name = self.kind.__name__
         with self._lock:
@@ -394,6 +399,25 @@ def freshness(kind: str) -> Freshness:
     """A new `Freshness` for one key carrying messages of `kind` (a name in FRESHNESS)."""
     window, repeats = FRESHNESS[kind]
     return Freshness(window, repeats)
+
+
+class FreshnessBook:
+    """A `Freshness` per key (a robot's, say) for messages of one kind."""
+
+    def __init__(self, kind: str) -> None:
+        self.kind = kind
+        self._by_key: dict[str, Freshness] = {}
+
+    def check(self, key: str, counter: float, source: str | None = None) -> str | None:
+        """`Freshness.check` for `key`'s messages."""
+        fresh = self._by_key.get(key)
+        if fresh is None:
+            fresh = self._by_key[key] = freshness(self.kind)
+        return fresh.check(counter, source)
+
+    def forget(self, key: str) -> None:
+        """`key`'s publisher is gone: the next one starts fresh."""
+        self._by_key.pop(key, None)
 
 
 def named(publisher: zenoh.Publisher, sn: int) -> zenoh.SourceInfo:

@@ -53,7 +53,7 @@ class StatusBoard:
         """Take `msg` if it is news; returns whether it was."""
         why = self.freshness.check(msg.stamp, source)
         if why is not None:
-            self.inbox.reject(key_expr, "not news", why)
+            self.inbox.reject_stale(key_expr, why)
             return False
         self.latest = msg
         return True

@@ -415,7 +415,7 @@ class Supervisor(SupervisorCore):
         self._history: dict[str, list[RobotState]] = {}  # last states per robot (lockstep)
         self._state_cond = threading.Condition(self._lock)
         self._status_seq = 0
-        self._fresh: dict[str, bus.Freshness] = {}  # per robot, by its state's seq
+        self._fresh = bus.FreshnessBook("RobotState")  # per robot, by its state's seq
         # Publishers that name the supervisor's tasks and acks (`bus.named`), declared by `run`.
         self._task_pub: zenoh.Publisher | None = None
         self._ack_pub: zenoh.Publisher | None = None
@@ -468,12 +468,9 @@ class Supervisor(SupervisorCore):
             return
         robot = bus.Keys.robot_of(key_expr)
         with self._lock:
-            fresh = self._fresh.get(robot)
-            if fresh is None:
-                fresh = self._fresh[robot] = bus.freshness("RobotState")
-            why = fresh.check(state.seq, bus.source_of(sample))
+            why = self._fresh.check(robot, state.seq, bus.source_of(sample))
             if why is not None:
-                self.state_inbox.reject(key_expr, why.split(":")[0], why)
+                self.state_inbox.reject_stale(key_expr, why)
                 return
             self.states[robot] = state
             hist = self._history.setdefault(robot, [])
@@ -489,7 +486,7 @@ class Supervisor(SupervisorCore):
             else:
                 self.alive.discard(robot)
                 self.states.pop(robot, None)
-                self._fresh.pop(robot, None)  # if it comes back, it starts fresh
+                self._fresh.forget(robot)  # if it comes back, it starts fresh
 
     def _on_control(self, sample: zenoh.Sample) -> None:
         msg = self.control_inbox.decode(str(sample.key_expr), bus.payload_of(sample))

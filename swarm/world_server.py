@@ -95,7 +95,7 @@ class WorldServer:
         self.supervisor_present = False
         self.events: queue.Queue[tuple[str, str, Pose2D | None]] = queue.Queue()
         self.latest: dict[str, _Latest] = {}
-        self._cmd_fresh: dict[str, bus.Freshness] = {}  # per robot, by its command's seq
+        self._cmd_fresh = bus.FreshnessBook("MotorCommand")  # per robot, by its command's seq
         self._ack_fresh = bus.freshness("SupervisorAck")  # by the tick judged
         self.answered: set[str] = set()  # robots that answered the current lockstep tick
         self.dropped: list[str] = []
@@ -137,12 +137,9 @@ class WorldServer:
                 self.unknown_robot += 1
                 self.cmd_inbox.reject(key_expr, "unknown robot", robot)
                 return
-            fresh = self._cmd_fresh.get(robot)
-            if fresh is None:
-                fresh = self._cmd_fresh[robot] = bus.freshness("MotorCommand")
-            why = fresh.check(cmd.seq, bus.source_of(sample))
+            why = self._cmd_fresh.check(robot, cmd.seq, bus.source_of(sample))
             if why is not None:
-                self.cmd_inbox.reject(key_expr, why.split(":")[0], why)
+                self.cmd_inbox.reject_stale(key_expr, why)
                 return
             now = time.monotonic()
             self.latest[robot] = _Latest(cmd, now)
@@ -169,7 +166,7 @@ class WorldServer:
         with self._cond:
             why = self._ack_fresh.check(ack.judged + 1, bus.source_of(sample))
             if why is not None:
-                self.ack_inbox.reject(str(sample.key_expr), why.split(":")[0], why)
+                self.ack_inbox.reject_stale(str(sample.key_expr), why)
                 return
             self.judged, self.task_seq = ack.judged, ack.task_seq
             self._cond.notify_all()
@@ -235,7 +232,7 @@ class WorldServer:
                     log.info("robot %s is back within the grace period; its body stays", robot)
                     with self._cond:
                         self.latest.pop(robot, None)  # a restarted agent counts from 1 again
-                        self._cmd_fresh.pop(robot, None)
+                        self._cmd_fresh.forget(robot)
                 if robot not in self.world.robots and robot not in [j[0] for j in joins]:
                     joins.append((robot, pose))
             elif kind == "leave" and not self.remove_departed:
@@ -268,7 +265,7 @@ class WorldServer:
         with self._cond:
             self.world.remove_robot(robot)
             self.latest.pop(robot, None)
-            self._cmd_fresh.pop(robot, None)
+            self._cmd_fresh.forget(robot)
             self.answered.discard(robot)
         pub = self._publishers.pop(robot, None)
         if pub is not None:

@@ -87,7 +87,8 @@ def test_the_status_line_survives_garbage_and_ignores_replays_and_forged_jumps(c
     assert board.latest.stamp == pytest.approx(195.0) and board.latest.phase == "transport"
     board.on_sample(_Sample(encode(_status(200.0, 40, "success"))))
     assert board.latest.phase == "success"
-    assert board.inbox.rejected["TaskStatus not news"] == 2
+    assert board.inbox.rejected["TaskStatus stale"] == 1  # the replay
+    assert board.inbox.rejected["TaskStatus held"] == 1  # the jump
 
 
 def test_anonymous_first_then_named_publishers_hold_the_key():
