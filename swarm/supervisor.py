@@ -558,11 +558,14 @@ class Supervisor(SupervisorCore):
         )
 
     def results(self) -> dict[str, Any]:
+        # What the supervisor dropped, and what the world did (its counts travel in its truth).
+        world = Counter(self.last_truth.rejected if self.last_truth is not None else {})
         return {
             **super().results(),
             "rejected": dict(
                 self.truth_inbox.rejected + self.state_inbox.rejected + self.control_inbox.rejected
             ),
+            "world_rejected": dict(world),
         }
 
     # --- loop --------------------------------------------------------------------------------

@@ -300,3 +300,5 @@ def test_one_forged_message_takes_no_key_over(swarm, session):
             assert data[key] == pytest.approx(alone[key]), (name, key)
     # The forged state reached the supervisor too, which held it and said so.
     assert runs["state"].wait_report(1)["rejected"].get("RobotState held", 0) >= 1
+    # ... and the world's count of the forged ack reached the report.
+    assert runs["ack"].wait_report(1)["world_rejected"].get("SupervisorAck held", 0) >= 1
