@@ -29,8 +29,8 @@ from swarm.behaviors import (
     NeighbourStates,
 )
 from swarm.hal.base import RobotHAL
+from swarm.local_reference import LocalReference
 from swarm.messages import RobotState, SensorFrame, Task, encode
-from swarm.trajectory import reference
 
 log = logging.getLogger("swarm.agent")
 
@@ -82,6 +82,7 @@ class AgentCore:
         self.key = key
         self.params = params or ControllerParams()
         self.controller = CagingController(self.params)
+        self.own_reference = LocalReference(self.params)
         self.task: Task | None = None
         self.cage: Cage | None = None
         self._tasks: dict[int, tuple[Task, Cage]] = {}  # recent tasks by seq (lockstep picks one)
@@ -170,16 +171,18 @@ class AgentCore:
                 log.info("abort: motors stopped")
             if task is not None and task.flag == "abort":
                 self.controller.reset()
+                self.own_reference.reset()
             self._last_flag = task.flag if task is not None else "idle"
             return self._state(frame, q, theta, None), None
         self._last_flag = task.flag
         neighbours = self.neighbours(frame, q)
-        c_ref, c_dot = reference(task.trajectory, frame.stamp)
+        observed = np.array([frame.object.x, frame.object.y])
+        c_ref, c_dot = self.own_reference.reference(task.trajectory, frame.stamp, observed, cage)
         try:
             decision = self.controller.step(
                 q,
                 theta,
-                np.array([frame.object.x, frame.object.y]),
+                observed,
                 cage,
                 neighbours,
                 reference=c_ref,

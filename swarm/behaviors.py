@@ -60,11 +60,11 @@ class ControllerParams:
     # an isolated robot already orbits faster than v_max (2 r_cage f ≈ 0.31 m/s on the tube), so
     # saturation leaves leaders no headroom to pull away and robots bunch instead of spreading.
     gain_orbit: float = 0.35
-    # Deviation (named): K_T in TRANSPORT only (None: gain_orbit). Robots orbiting inside a
-    # moving cage drag a concave object round with them when one sits in its notch (docs/
-    # RESULTS.md: with 0.35 the L's small band succeeded in 64/72 trials, 0.1 in 70/72, 0.05 in
-    # 72/72; with 0 robots bunch and closure is lost).
-    gain_orbit_transport: float | None = 0.05
+    # K_T in TRANSPORT alone (None: gain_orbit). A lower one (a deviation, ablated in docs/
+    # RESULTS.md) keeps robots from dragging a concave object round while the supervisor's goal
+    # correction pushes it home; with the robots' own end-game the common K_T keeps the ring
+    # spread, and the cage calm.
+    gain_orbit_transport: float | None = None
     # Trap 3: the interaction length unit (metres) in which the pair terms measure distance.
     length_unit: float = 0.4
     # Trap 1: clamp of d^k - D^k at (D + delta)^k - D^k (metres).
@@ -102,6 +102,20 @@ class ControllerParams:
     cage_radius_rule: Literal["enclosing", "eq3"] = "enclosing"
     # Deviation (off in fidelity runs): add the reference velocity c-dot in TRANSPORT.
     feedforward: bool = False
+    # Deviations (named): the robot's own reference (swarm/local_reference.py). The paper's
+    # robots follow the broadcast c(t) as it is. `local_governor`: each robot's clock on the
+    # path runs at a rate that falls from 1 to 0 as the error between c and its view of the
+    # object grows from `local_governor_resume` to `local_governor_hold` r_cage. `endgame`
+    # "integral": once the path is done, each robot moves its centre by k ∫ (goal − its view of
+    # the object) dt, |offset| ≤ λ r_cage, resting within `endgame_deadband` (eps + l).
+    local_governor: bool = True
+    local_governor_resume: float = 0.4
+    local_governor_hold: float = 0.6
+    local_filter_s: float = 1.0  # time constant of the robot's low-pass of the object (s)
+    endgame: Literal["off", "integral"] = "integral"
+    endgame_gain: float = 0.1  # k (1/s)
+    endgame_limit: float = 0.5  # λ
+    endgame_deadband: float = 0.5
     # Robustness measure (named, on by default, reported): keep u from closing on a neighbour
     # nearer than r_i + r_j + contact_guard_distance. Eqs 12-13 alone let a robot squeezed between
     # a leader and a follower push into the follower (+1/(d²-D²) outweighs -1/(d⁴-D⁴)).
@@ -126,6 +140,10 @@ class ControllerParams:
             "sensing_radius",
             "d_near",
             "contact_guard_distance",
+            "endgame_gain",
+            "endgame_limit",
+            "local_filter_s",
+            "local_governor_resume",
         )
         for name in positive:
             value = getattr(self, name)
@@ -151,6 +169,16 @@ class ControllerParams:
                 "ControllerParams.gain_orbit_transport must be None or a finite number >= 0, "
                 f"got {self.gain_orbit_transport}"
             )
+        if not self.local_governor_hold > self.local_governor_resume:
+            raise ValueError(
+                "ControllerParams.local_governor_hold must be > local_governor_resume "
+                f"({self.local_governor_resume}), got {self.local_governor_hold}"
+            )
+        if not (math.isfinite(self.endgame_deadband) and 0 <= self.endgame_deadband < 1):
+            raise ValueError(
+                "ControllerParams.endgame_deadband must be in [0, 1) (a fraction of eps + l), "
+                f"got {self.endgame_deadband}"
+            )
         for name in ("debounce_ticks", "debounce_regress_ticks"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -164,6 +192,7 @@ class ControllerParams:
             "cage_radius_rule": ("enclosing", "eq3"),
             "element_radius_rule": ("r+l", "r"),
             "contact_guard_rule": ("stop", "project"),
+            "endgame": ("off", "integral"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -230,6 +259,29 @@ def n_min_chord(r_cage: float, robot_radius: float, d_min: float) -> int:
     return n
 
 
+def n_ring_quorum(r_cage: float, d_min: float, params: ControllerParams) -> int:
+    """Smallest n ≥ 3 whose evenly spaced robots on the circle pass the quorum neighbour test
+    ([A8] with the [A4] element radius) with their neighbours: fewer leave a gap the object
+    passes through."""
+    _require_positive(r_cage=r_cage, d_min=d_min)
+    contact = 2 * params.element_radius if params.quorum_neighbour_test == "surface" else 0.0
+    n = 3
+    while 2 * r_cage * math.sin(math.pi / n) - contact >= d_min:
+        n += 1
+    return n
+
+
+def n_min_sensing(r_cage: float, sensing_radius: float) -> int:
+    """Smallest n whose evenly spaced robots on the circle each sense the next one: the chord
+    2 r_cage sin(π/n) within the sensing radius (quorum passes only between robots that hear
+    each other)."""
+    _require_positive(r_cage=r_cage, sensing_radius=sensing_radius)
+    n = 3
+    while 2 * r_cage * math.sin(math.pi / n) > sensing_radius:
+        n += 1
+    return n
+
+
 def n_max(r_cage: float, robot_radius: float) -> int:
     """Eq 16: n_max = floor(π r_cage / r)."""
     _require_positive(r_cage=r_cage, robot_radius=robot_radius)
@@ -244,8 +296,11 @@ class Cage:
     d_max: float
     eps: float
     radius: float
-    n_min: int
+    n_min: int  # the quorum's threshold: eq 15 (or [A7]'s chord), and at least n_close
     n_max: int
+    # The fewest robots that can close this cage at all: evenly spaced on the circle, their gaps
+    # below D_min (the exact chord) and each within sensing range of the next; at least 3.
+    n_close: int = 3
 
     @classmethod
     def for_object(
@@ -264,13 +319,15 @@ class Cage:
         radius = cage_radius(2 * half, params.robot_radius, params.offset, eps)
         _require_positive(d_min=d_min)
         rule = n_min_eq15 if params.n_min_rule == "eq15" else n_min_chord
+        sensing = n_min_sensing(radius, params.sensing_radius)
         return cls(
             d_min=d_min,
             d_max=d_max,
             eps=eps,
             radius=radius,
-            n_min=rule(radius, params.robot_radius, d_min),
+            n_min=max(rule(radius, params.robot_radius, d_min), sensing),
             n_max=n_max(radius, params.robot_radius),
+            n_close=max(n_ring_quorum(radius, d_min, params), sensing),
         )
 
 
@@ -458,7 +515,8 @@ def control_velocity(
     # The fields at q_i and at every neighbour in one evaluation: elementwise, so each point's
     # value is what `fields_at` gives for that point alone (array squares, never 0-d `pow`).
     if params.pair_field_at == "neighbour" and m:
-        both = fields_at(np.concatenate((q_i[None], q_nbrs)), c, r_cage, params)
+        at = _within_workspace(q_nbrs, c, params)
+        both = fields_at(np.concatenate((q_i[None], at)), c, r_cage, params)
         nbr_fields = both[:, 1:]
     else:
         both = fields_at(q_i, c, r_cage, params)
@@ -473,6 +531,21 @@ def control_velocity(
         distance = 2 * params.element_radius + params.contact_guard_distance
         u = contact_guard(u, q_i, q_nbrs, distance, params.contact_guard_rule)
     return u
+
+
+def _within_workspace(points: Array, c: Array, params: ControllerParams) -> Array:
+    """Points beyond 0.99 R0 (where β0 of eq 4 vanishes) pulled in radially to it: a neighbour
+    outside the workspace still repels, and never stops the robot that senses it ([A3])."""
+    centre = c if params.beta0_rule == "centred" else np.zeros(2)
+    rel = points - centre
+    dist = np.sqrt(np.add.reduce(rel * rel, axis=-1))
+    edge = 0.99 * params.workspace_radius
+    outside = dist > edge
+    if not outside.any():
+        return points
+    pulled = points.copy()
+    pulled[outside] = centre + rel[outside] * (edge / dist[outside])[:, None]
+    return pulled
 
 
 def contact_guard(

@@ -221,6 +221,7 @@ def _run(args: argparse.Namespace) -> int:
 
     configure("run", level=args.log_level)
     sc = replace(_scenario(args), clock="lockstep")
+    sc.check_team()
     results, trace = run_inprocess(sc, trace=bool(args.trace), scans=not args.no_laser)
     if args.report:
         write_report(Path(args.report), sc, results)
@@ -299,7 +300,10 @@ def _experiment(args: argparse.Namespace) -> int:
             seed,
             args.duration or 600.0,
             deviations or tuple(ex.DEVIATIONS),
+            *(rows[:1] or ["both"]),
         )
+        if len(rows) > 1:
+            raise ValueError("ablation runs one supervisor row (--rows ROW)")
     elif args.which == "sweep":
         if not args.param or not args.values:
             raise ValueError("sweep needs --param NAME and --values V1,V2,...")
@@ -369,7 +373,10 @@ def _up(args: argparse.Namespace) -> int:
     host = load_host_config(args.host_config) if args.host_config else {}
     if not args.scenario and "scenario" in host:
         args.scenario = host["scenario"]
-    return launch(args, _scenario(args), host)
+    sc = _scenario(args)
+    if sc.robots:  # 0: robots join later (swarm join)
+        sc.check_team()
+    return launch(args, sc, host)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -487,7 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--rows",
         help="table2/table3: supervisor rows, of alone,governor,both (default: table2 all "
-        "three, table3 alone,both)",
+        "three, table3 alone,both); ablation: the one row it runs (default both)",
     )
     p.add_argument("--deviations", help="ablation: which deviations (default: all)")
     p.add_argument(

@@ -107,6 +107,9 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "contact_guard=off": ({"contact_guard": False}, {}),
     "reference_governor=off": ({}, {"reference_governor": False}),
     "goal_correction=off": ({}, {"goal_correction": False}),
+    "gain_orbit_transport=0.05": ({"gain_orbit_transport": 0.05}, {}),
+    "endgame=off": ({"endgame": "off"}, {}),  # the paper's robots stop where the path ends
+    "local_governor=off": ({"local_governor": False}, {}),  # c(t) as broadcast
 }
 
 
@@ -166,9 +169,11 @@ def ablation_trials(
     seed: int = SEED_BLOCKS["tuning"],
     duration: float = 600.0,
     deviations: Iterable[str] = tuple(DEVIATIONS),
+    row: str = "both",
 ) -> list[Trial]:
-    """Every deviation from the paper alone against the defaults, in Table II's setup: each
-    deviation runs the same seeds, `per_band` trials in each band of each object."""
+    """Every deviation from the paper alone against the defaults, in Table II's setup with the
+    supervisor `row`: each deviation runs the same seeds, `per_band` trials in each band of each
+    object."""
     trials = []
     for name in deviations:
         if name not in DEVIATIONS:
@@ -181,7 +186,7 @@ def ablation_trials(
             duration=duration,
             controller=controller,
             scenario=scenario,
-            rows=("both",),
+            rows=(row,),
             experiment="ablation",
         ):
             labels = {"deviation": name, **{k: v for k, v in t.labels.items() if k != "supervisor"}}

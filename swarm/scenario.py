@@ -22,6 +22,15 @@ EXPECT_RADIUS = 3.5  # lockstep barrier: robots within this distance (m, truth) 
 # moves in one control period (0.3 m/s x dt <= 1 s), so the 3 x 3 cells around the cell a robot
 # subscribed for last period still hold everyone it must hear this period (agent.py).
 CELL_MARGIN = 0.5
+# E1 starts: robots 2(r + l) + START_GAP m apart (axle to axle) in the start annulus.
+START_GAP = 0.1
+# Random sequential placement of discs jams near 55 % of the area; a start annulus asked to hold
+# robots at more than this density is refused rather than left to fail after many draws.
+START_DENSITY = 0.4
+# The workspace disc R0 (eq 4), unless a scenario gives one: the start annulus plus a margin,
+# and never less than the radius the paper's two objects were tuned with.
+WORKSPACE_FLOOR = 5.0
+WORKSPACE_MARGIN = 1.0
 
 
 @dataclass(frozen=True)
@@ -96,11 +105,65 @@ class Scenario:
         return replace(shape, **overrides) if overrides else shape
 
     def params(self) -> ControllerParams:
-        return ControllerParams.from_dict(self.controller)
+        """The controller's parameters: the scenario's overrides, and R0 from the scenario
+        unless given (`workspace_radius`)."""
+        params = ControllerParams.from_dict(self.controller)
+        if "workspace_radius" in self.controller:
+            return params
+        reach = self._cage(params).radius + self.spawn_outer + WORKSPACE_MARGIN
+        if params.beta0_rule == "origin":  # β0 about the world origin: add where c(t) goes
+            reach += math.hypot(self.object_x, self.object_y) + self._path_reach()
+        r0 = max(WORKSPACE_FLOOR, reach)
+        return params if r0 == params.workspace_radius else replace(params, workspace_radius=r0)
 
     def cage(self) -> Cage:
+        return self._cage(ControllerParams.from_dict(self.controller))
+
+    def _cage(self, params: ControllerParams) -> Cage:
         s = self.shape()
-        return Cage.for_object(s.d_min, s.d_max, self.eps, self.params(), s.enclosing_radius)
+        return Cage.for_object(s.d_min, s.d_max, self.eps, params, s.enclosing_radius)
+
+    def _path_reach(self) -> float:
+        """How far the reference path can take c(t) from the object (m)."""
+        if self.trajectory == "waypoint":
+            goal = self.goal or (self.object_x + 2.0, self.object_y)
+            return math.hypot(goal[0] - self.object_x, goal[1] - self.object_y)
+        if self.trajectory == "polyline":
+            return max((math.hypot(x, y) for x, y in self.points), default=0.0)
+        return self.length + (self.amplitude if self.trajectory == "sinusoidal" else 0.0)
+
+    def team_range(self) -> tuple[int, int]:
+        """(fewest, most) robots this scenario can work with: the fewest that can close its cage
+        (`Cage.n_close`), the most its start annulus holds at `START_DENSITY`."""
+        cage = self.cage()
+        params = self.params()
+        inner, outer = cage.radius + self.spawn_inner, cage.radius + self.spawn_outer
+        separation = 2 * (params.robot_radius + params.offset) + START_GAP
+        area = math.pi * (outer * outer - inner * inner)
+        return cage.n_close, math.floor(START_DENSITY * area / (math.pi * separation**2 / 4))
+
+    def check_team(self) -> None:
+        """Refuse, with the reason and the admissible range, a team that cannot work."""
+        fewest, most = self.team_range()
+        cage = self.cage()
+        where = f"{self.robots} robots on {self.shape().name!r} (r_cage {cage.radius:.2f} m)"
+        if fewest > most:
+            raise ValueError(
+                f"scenario: no team can work: closing the cage takes {fewest} robots but the "
+                f"start annulus holds {most}; widen spawn_inner..spawn_outer"
+            )
+        if self.robots < fewest:
+            raise ValueError(
+                f"scenario: {where} cannot close the cage: evenly spaced on the circle they leave "
+                f"gaps wider than D_min = {cage.d_min:.2f} m or beyond the sensing radius; "
+                f"admissible: {fewest} to {most} robots"
+            )
+        if self.robots > most:
+            raise ValueError(
+                f"scenario: {where} do not fit the start annulus "
+                f"{self.spawn_inner:g}-{self.spawn_outer:g} m outside the cage; "
+                f"admissible: {fewest} to {most} robots (or widen the annulus)"
+            )
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -79,8 +79,15 @@ def reference(traj: Trajectory, now: float) -> tuple[np.ndarray | None, np.ndarr
     """(c(t), ċ(t)) in world coordinates; c is None until the trajectory is anchored."""
     if traj.origin is None or traj.t0 is None:
         return None, np.zeros(2)
+    return reference_at(traj, reference_time(traj, now))
+
+
+def reference_at(traj: Trajectory, tau: float) -> tuple[np.ndarray | None, np.ndarray]:
+    """(c, ċ) after `tau` seconds of reference motion (a robot's own clock on the path)."""
+    if traj.origin is None or traj.t0 is None:
+        return None, np.zeros(2)
     pts, seg, lengths, cum = _polyline(traj)
-    s = traj.speed * reference_time(traj, now)
+    s = traj.speed * tau
     origin = np.asarray(traj.origin, dtype=float)
     if cum[-1] <= 0.0 or s >= cum[-1]:
         return origin + pts[-1], np.zeros(2)
@@ -90,6 +97,13 @@ def reference(traj: Trajectory, now: float) -> tuple[np.ndarray | None, np.ndarr
     moving = traj.held_since is None
     velocity = seg[k] / lengths[k] * traj.speed if (moving and lengths[k] > 0) else np.zeros(2)
     return origin + pts[k] + frac * seg[k], velocity
+
+
+def path_done(traj: Trajectory, tau: float) -> bool:
+    """Whether `tau` seconds of reference motion reach the end of the path (anchored only)."""
+    if traj.origin is None or traj.t0 is None:
+        return False
+    return traj.speed * tau >= _polyline(traj).cum[-1]
 
 
 def path_length(traj: Trajectory) -> float:

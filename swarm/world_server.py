@@ -32,7 +32,7 @@ from swarm.messages import (
     WorldInfo,
     encode,
 )
-from swarm.scenario import EXPECT_RADIUS, Scenario
+from swarm.scenario import EXPECT_RADIUS, START_GAP, Scenario
 from swarm.shapes import ObjectShape
 from swarm.world import SensorSpec, World, WorldConfig, spawn_poses
 
@@ -563,7 +563,7 @@ def build_world(sc: Scenario, arena: float | None = None) -> tuple[World, list[P
         sc.spawn_inner,
         sc.spawn_outer,
         sc.seed,
-        sc.params().robot_radius + sc.params().offset,  # E1: 2(r + l) + 0.1 m apart
+        sc.params().robot_radius + sc.params().offset,
     )
     return world, spawn
 
@@ -577,7 +577,12 @@ def initial_spawn(
     seed: int,
     element_radius: float,
 ) -> list[Pose2D]:
-    """E1 starts: an annulus `inner`-`outer` m outside the cage, 2(r + l) + 0.1 m apart."""
+    """E1 starts: an annulus `inner`-`outer` m outside the cage, 2(r + l) + START_GAP m apart."""
     return spawn_poses(
-        count, centre, cage_radius + inner, cage_radius + outer, 2 * element_radius + 0.1, seed
+        count,
+        centre,
+        cage_radius + inner,
+        cage_radius + outer,
+        2 * element_radius + START_GAP,
+        seed,
     )

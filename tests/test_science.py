@@ -99,12 +99,12 @@ def replace_guard(params: ControllerParams) -> ControllerParams:
 
 @pytest.mark.parametrize(
     ("mode", "k_n", "k_t"),
-    [(Mode.SURROUND, 10.0, 0.35), (Mode.TRANSPORT, 30.0, 0.05)],
+    [(Mode.SURROUND, 10.0, 0.35), (Mode.TRANSPORT, 30.0, 0.35)],
 )
 def test_each_mode_uses_its_own_gains(mode, k_n, k_t):
     """K_N and K_T per mode as the defaults say (SURROUND: K_S = 10, K_T = 0.35; TRANSPORT:
-    K_N = 30 and the transport orbit gain 0.05): a controller that used the SURROUND gains in
-    TRANSPORT, or the reverse, fails here."""
+    K_N = 30 and the common K_T, `gain_orbit_transport` unset): a controller that used the
+    SURROUND gains in TRANSPORT, or the reverse, fails here."""
     assert (P.gain(mode), P.orbit_gain(mode)) == (k_n, k_t)
     params = replace_guard(P)
     shape = torus()

@@ -1,0 +1,137 @@
+"""A robot's own reference (swarm/local_reference.py): its clock on the path and its end-game
+offset, each from its own view of the object."""
+
+import math
+
+import numpy as np
+import pytest
+
+from swarm.behaviors import Cage, ControllerParams
+from swarm.local_reference import LocalReference, governor_rate
+from swarm.messages import Trajectory
+
+OFF = ControllerParams(endgame="off", local_governor=False)  # the paper: c(t) as broadcast
+ON = ControllerParams(endgame="integral", local_governor=False)
+CAGE = Cage(d_min=0.6, d_max=1.2, eps=0.08, radius=0.88, n_min=7, n_max=18)
+# 2 m east at 0.05 m/s from t0 = 0: the path ends at t = 40 s.
+PATH = Trajectory(kind="waypoint", speed=0.05, goal=(2.0, 0.0), origin=(0.0, 0.0), t0=0.0)
+GOAL = np.array([2.0, 0.0])
+DT = 0.05
+
+
+def _run(game: LocalReference, objects, t0: float, seconds: float):
+    """Step `game` every DT for `seconds` from t0, the object at objects(t); the last reference."""
+    c = None
+    for k in range(round(seconds / DT)):
+        t = t0 + k * DT
+        c, c_dot = game.reference(PATH, t, objects(t), CAGE)
+    return c, c_dot
+
+
+def test_off_and_before_the_end_the_reference_is_the_shared_one():
+    off = LocalReference(OFF)
+    c, _ = _run(off, lambda t: GOAL + np.array([0.4, 0.0]), 40.0, 30.0)
+    assert np.array_equal(c, GOAL)
+    on = LocalReference(ON)
+    c, c_dot = on.reference(PATH, 20.0, np.array([0.3, 0.0]), CAGE)
+    assert np.allclose(c, [1.0, 0.0]) and np.allclose(c_dot, [0.05, 0.0])
+    assert not on.offset.any()
+
+
+def test_an_object_resting_off_the_goal_moves_the_centre_the_other_way():
+    """An object stuck 0.3 m north of the goal: the centre moves south by k ∫ e dt, up to the
+    limit λ r_cage."""
+    game = LocalReference(ON)
+    stuck = GOAL + np.array([0.0, 0.3])
+    c, c_dot = _run(game, lambda t: stuck, 40.0, 2.0)
+    assert c[1] < 0 and abs(c[0] - 2.0) < 1e-9 and not c_dot.any()
+    # After the filter settles the offset grows at k e per second (0.1 × 0.3 = 0.03 m/s).
+    before = game.offset.copy()
+    _run(game, lambda t: stuck, 50.0, 1.0)
+    assert game.offset[1] - before[1] == pytest.approx(-0.03, rel=0.05)
+    _run(game, lambda t: stuck, 60.0, 120.0)
+    assert math.hypot(*game.offset) == pytest.approx(ON.endgame_limit * CAGE.radius)
+
+
+def test_it_rests_within_the_deadband_and_restarts_for_a_new_goal():
+    game = LocalReference(ON)
+    near = GOAL + np.array([0.5 * ON.endgame_deadband * (CAGE.eps + ON.offset), 0.0])
+    _run(game, lambda t: near, 40.0, 30.0)
+    assert not game.offset.any()
+    _run(game, lambda t: GOAL + np.array([0.3, 0.0]), 70.0, 10.0)
+    assert game.offset[0] < -0.1
+    moved = Trajectory(kind="waypoint", speed=0.05, goal=(0.0, 2.0), origin=(0.0, 0.0), t0=0.0)
+    c, _ = game.reference(moved, 80.0, np.array([0.0, 2.0]), CAGE)
+    assert np.allclose(c, [0.0, 2.0]) and not game.offset.any()
+
+
+def test_robots_with_independent_noise_agree_on_the_offset():
+    """Two robots, each with its own 2.5 cm tracker noise on the same object: their centres
+    differ by far less than the noise, because the filter and the integral average it."""
+    games = [LocalReference(ON), LocalReference(ON)]
+    rngs = [np.random.default_rng(k) for k in (1, 2)]
+    stuck = GOAL + np.array([0.25, -0.2])
+    centres = []
+    for game, rng in zip(games, rngs, strict=True):
+        c, _ = _run(game, lambda t, rng=rng: stuck + rng.normal(0, 0.025, 2), 40.0, 5.0)
+        centres.append(c)
+    assert math.hypot(*(centres[0] - centres[1])) < 0.005
+    assert math.hypot(*(centres[0] - GOAL)) > 0.05
+
+
+def test_bad_parameters_are_refused_by_name():
+    with pytest.raises(ValueError, match="endgame_deadband"):
+        ControllerParams(endgame="integral", endgame_deadband=1.5)
+    with pytest.raises(ValueError, match="endgame_gain"):
+        ControllerParams(endgame_gain=-0.1)
+    with pytest.raises(ValueError, match="local_governor_hold"):
+        ControllerParams(local_governor_hold=0.3)
+    with pytest.raises(ValueError, match="endgame must be one of"):
+        ControllerParams(endgame="pid")  # type: ignore[arg-type]
+
+
+GOVERNED = ControllerParams(local_governor=True, endgame="off")
+
+
+def test_the_governor_rate_falls_from_one_to_zero_between_resume_and_hold():
+    r = CAGE.radius
+    assert governor_rate(0.3 * r, r, GOVERNED) == 1.0
+    assert governor_rate(0.5 * r, r, GOVERNED) == pytest.approx(0.5)
+    assert governor_rate(0.7 * r, r, GOVERNED) == 0.0
+
+
+def test_a_governed_clock_keeps_pace_with_an_object_that_follows():
+    """An object on the reference: the robot's clock is the broadcast's, c(t) unchanged."""
+    game = LocalReference(GOVERNED)
+    c, c_dot = _run(game, lambda t: np.array([0.05 * t, 0.0]), 0.0, 20.0)
+    assert game.tau == pytest.approx(20.0 - DT, abs=1e-6)
+    assert c == pytest.approx([0.05 * (20.0 - DT), 0.0]) and c_dot == pytest.approx([0.05, 0])
+
+
+def test_a_governed_clock_waits_for_an_object_left_behind():
+    """The object never moves: c runs ahead until the error reaches the hold radius and waits
+    there, instead of leaving the cage behind; when the object catches up it runs on."""
+    game = LocalReference(GOVERNED)
+    c, c_dot = _run(game, lambda t: np.zeros(2), 0.0, 60.0)
+    assert 0.4 * CAGE.radius < c[0] <= 0.6 * CAGE.radius + 1e-9
+    assert c_dot[0] < 0.05
+    c, _ = _run(game, lambda t: np.array([0.6, 0.0]), 60.0, 20.0)
+    assert c[0] > 0.9
+
+
+def test_governed_robots_with_independent_noise_keep_one_clock():
+    rngs = [np.random.default_rng(k) for k in (3, 4)]
+    taus = []
+    for rng in rngs:
+        game = LocalReference(GOVERNED)
+        _run(game, lambda t, rng=rng: np.array([0.3, 0.0]) + rng.normal(0, 0.025, 2), 0.0, 60.0)
+        taus.append(game.tau)
+    assert abs(taus[0] - taus[1]) < 0.5  # seconds of path: 2.5 cm at 0.05 m/s
+    assert taus[0] < 30.0  # held: the object sits 0.3 m along a 2 m path
+
+
+def test_a_robot_that_meets_a_path_under_way_starts_at_the_object():
+    game = LocalReference(GOVERNED)
+    c, _ = game.reference(PATH, 30.0, np.array([0.5, 0.05]), CAGE)
+    assert game.tau == pytest.approx(10.0, abs=0.1)
+    assert c == pytest.approx([0.5, 0.0], abs=0.01)
