@@ -78,7 +78,7 @@ def test_swarm_run_writes_report_and_trace(tmp_path):
     report, trace = tmp_path / "r.json", tmp_path / "t.json"
     done = subprocess.run(
         [
-            *(sys.executable, "-m", "swarm", "run", "--robots", "3", "--duration", "3"),
+            *(sys.executable, "-m", "swarm", "run", "--robots", "4", "--duration", "3"),
             *("--report", str(report), "--trace", str(trace), "--seed", "4", "--no-laser"),
         ],
         capture_output=True,

@@ -135,3 +135,50 @@ def test_a_robot_that_meets_a_path_under_way_starts_at_the_object():
     c, _ = game.reference(PATH, 30.0, np.array([0.5, 0.05]), CAGE)
     assert game.tau == pytest.approx(10.0, abs=0.1)
     assert c == pytest.approx([0.5, 0.0], abs=0.01)
+
+
+def test_the_end_game_brings_the_l_home_without_the_supervisors_corrections():
+    """Seven robots (the L's n_min), the supervisor's governor and goal correction off: with the
+    paper's robots (end-game off) the L rests in the pocket its shape leaves, ≈ 0.19 m from the
+    goal; with each robot's own end-game it is pushed home. Same seed, same start."""
+    from swarm.inprocess import run_inprocess
+    from swarm.scenario import Scenario
+
+    def run(endgame: str) -> dict:
+        sc = Scenario(
+            object="L",
+            robots=7,
+            seed=6,
+            duration=100.0,
+            reference_governor=False,
+            goal_correction=False,
+            laser=False,
+            controller={"endgame": endgame},
+        )
+        return run_inprocess(sc, scans=False)[0]
+
+    home = CAGE.eps + ON.offset
+    on = run("integral")
+    assert on["success"] and on["goal_distance"] <= home
+    assert on["goal_corrections"] == 0 and on["supervisor_pose_source"] == "tracker"
+    off = run("off")
+    assert not off["success"] and off["min_goal_distance"] > home
+
+
+def test_a_neighbour_beyond_the_workspace_never_stops_a_robot():
+    """A robot 4.5 m from the centre senses one 5.6 m out, beyond R0 = 5 m, where β0 of eq 4 is
+    negative: its field is taken at the disc's edge, the robot still moves, and the neighbour
+    still counts."""
+    from swarm.behaviors import control_velocity
+
+    p = ControllerParams()
+    q_i = np.array([4.5, 0.0])
+    outside = np.array([[5.6, 0.3]])
+    u = control_velocity(q_i, outside, np.zeros(2), 0.88, p.gain_approach, p)
+    assert np.all(np.isfinite(u)) and np.hypot(*u) > 0
+    alone = control_velocity(q_i, np.zeros((0, 2)), np.zeros(2), 0.88, p.gain_approach, p)
+    assert not np.allclose(u, alone)  # the neighbour counts
+    with pytest.raises(ValueError, match="workspace"):
+        from swarm.behaviors import fields_at
+
+        fields_at(outside, np.zeros(2), 0.88, p)  # the field itself is undefined out there

@@ -1,5 +1,7 @@
 """Scenario files and object files: what `swarm up --scenario` and `--object PATH` read."""
 
+import math
+
 import pytest
 
 from swarm.scenario import Scenario, load_object, load_scenario
@@ -62,3 +64,57 @@ def test_reference_governor_switch_reaches_the_supervisor():
 
     assert governor_for(Scenario()) == DEFAULT_GOVERNOR
     assert governor_for(Scenario(reference_governor=False)) is None
+
+
+def _big_polygon(tmp_path, side: float = 6.0):
+    path = tmp_path / "slab.toml"
+    path.write_text(f"[object]\nvertices = [[0, 0], [{side}, 0], [{side}, {side}], [0, {side}]]\n")
+    return str(path)
+
+
+def test_team_sizes_follow_the_ring_gap_and_the_sensing_radius(tmp_path):
+    """The torus closes with 4 (Table III's team: the exact ring gap, below eq 15's n_min = 5) and
+    not 3; on a 6 m square robots 2.5 m apart on the ring hear each other only from n = 12 on,
+    although eq 15 asks for 4: n_min and the admissible range say so."""
+    torus = Scenario(object="torus")
+    assert torus.cage().n_min == 5 and torus.cage().n_close == 4
+    assert torus.team_range()[0] == 4
+    big = Scenario(object=_big_polygon(tmp_path), spawn_inner=0.5, spawn_outer=1.5)
+    cage = big.cage()
+    assert cage.radius == pytest.approx(3 * 2**0.5 + 0.28)
+    assert cage.n_min == cage.n_close == 12
+    chord = [2 * cage.radius * math.sin(math.pi / n) for n in (11, 12)]
+    assert chord[1] <= 2.5 < chord[0]
+    assert big.team_range() == (12, 70)
+
+
+@pytest.mark.parametrize(
+    ("robots", "match"),
+    [(3, r"cannot close the cage.*admissible: 4 to 66 robots"), (80, r"do not fit.*4 to 66")],
+)
+def test_an_inadmissible_team_is_refused_with_the_range(robots, match):
+    with pytest.raises(ValueError, match=match):
+        Scenario(object="torus", robots=robots).check_team()
+    Scenario(object="torus", robots=4).check_team()
+
+
+def test_swarm_run_refuses_a_team_that_cannot_close_before_it_runs():
+    import subprocess
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-m", "swarm", "run", "--robots", "3", "--no-laser"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert "3 robots on 'torus'" in done.stderr and "admissible: 4 to 66 robots" in done.stderr
+
+
+def test_the_workspace_radius_follows_the_scenario_unless_given(tmp_path):
+    assert Scenario(object="L").params().workspace_radius == 5.0  # the paper's objects: 5 m
+    big = Scenario(object=_big_polygon(tmp_path))
+    assert big.params().workspace_radius == pytest.approx(big.cage().radius + 3.0 + 1.0)
+    given = Scenario(object=_big_polygon(tmp_path), controller={"workspace_radius": 7.5})
+    assert given.params().workspace_radius == 7.5
