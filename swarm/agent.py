@@ -188,6 +188,7 @@ class AgentCore:
                 reference=c_ref,
                 reference_velocity=c_dot,
                 global_closure=task.global_closure,
+                holding=self.own_reference.holding,
             )
         except ValueError as exc:
             log.error("controller rejected its input (%s); motors stopped this period", exc)

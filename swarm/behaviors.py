@@ -65,6 +65,10 @@ class ControllerParams:
     # correction pushes it home; with the robots' own end-game the common K_T keeps the ring
     # spread, and the cage calm.
     gain_orbit_transport: float | None = None
+    # Deviation (named): K_T in TRANSPORT once the robot's own reference rests at the goal (None:
+    # as in TRANSPORT). An evenly spread ring orbiting at full K_T drags a round object about
+    # inside it, so it never settles; holding needs no orbit.
+    gain_orbit_hold: float | None = 0.05
     # Trap 3: the interaction length unit (metres) in which the pair terms measure distance.
     length_unit: float = 0.4
     # Trap 1: clamp of d^k - D^k at (D + delta)^k - D^k (metres).
@@ -108,6 +112,12 @@ class ControllerParams:
     # object grows from `local_governor_resume` to `local_governor_hold` r_cage. `endgame`
     # "integral": once the path is done, each robot moves its centre by k ∫ (goal − its view of
     # the object) dt, |offset| ≤ λ r_cage, resting within `endgame_deadband` (eps + l).
+    # Deviation (named): even spacing on the ring. Eqs 12-13 let followers queue behind a
+    # leader, so a team near n_min leaves one wide gap and closure flickers. With a gain > 0 a
+    # caging robot whose adjacent agents i± are on the ring also moves along t_i by
+    # k_s r_cage (Δ⁺ − Δ⁻)/2, Δ± the angles about c to i+ ahead and i− behind (k_s, 1/s; 0:
+    # the paper).
+    spacing_gain: float = 0.5
     local_governor: bool = True
     local_governor_resume: float = 0.4
     local_governor_hold: float = 0.6
@@ -160,6 +170,15 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.quorum_hysteresis must be >= 0, got {self.quorum_hysteresis}"
             )
+        if self.gain_orbit_hold is not None and not (
+            isinstance(self.gain_orbit_hold, int | float)
+            and math.isfinite(self.gain_orbit_hold)
+            and self.gain_orbit_hold >= 0
+        ):
+            raise ValueError(
+                "ControllerParams.gain_orbit_hold must be None or a finite number >= 0, "
+                f"got {self.gain_orbit_hold}"
+            )
         if self.gain_orbit_transport is not None and not (
             isinstance(self.gain_orbit_transport, int | float)
             and math.isfinite(self.gain_orbit_transport)
@@ -168,6 +187,11 @@ class ControllerParams:
             raise ValueError(
                 "ControllerParams.gain_orbit_transport must be None or a finite number >= 0, "
                 f"got {self.gain_orbit_transport}"
+            )
+        if not (math.isfinite(self.spacing_gain) and self.spacing_gain >= 0):
+            raise ValueError(
+                "ControllerParams.spacing_gain must be a finite number >= 0, "
+                f"got {self.spacing_gain}"
             )
         if not self.local_governor_hold > self.local_governor_resume:
             raise ValueError(
@@ -213,8 +237,11 @@ class ControllerParams:
             Mode.TRANSPORT: self.gain_transport,
         }[mode]
 
-    def orbit_gain(self, mode: Mode) -> float:
-        """K_T for a mode (the rotational term of eq 14; a deviation, see gain_orbit)."""
+    def orbit_gain(self, mode: Mode, holding: bool = False) -> float:
+        """K_T for a mode (the rotational term of eq 14; a deviation, see gain_orbit), and in
+        TRANSPORT for a reference at rest at the goal (`holding`)."""
+        if mode == Mode.TRANSPORT and holding and self.gain_orbit_hold is not None:
+            return self.gain_orbit_hold
         if mode == Mode.TRANSPORT and self.gain_orbit_transport is not None:
             return self.gain_orbit_transport
         return self.gain_orbit
@@ -506,8 +533,10 @@ def control_velocity(
     params: ControllerParams,
     c_dot: Array | None = None,
     orbit_gain: float | None = None,
+    spacing: Array | None = None,
 ) -> Array:
-    """Eq 14: u_i = −K_N ∇φ_i f(N_i) − K_T ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on)."""
+    """Eq 14: u_i = −K_N ∇φ_i f(N_i) − K_T ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on, + the
+    even-spacing velocity when given); the contact guard acts on the sum."""
     q_i = _finite_point(q_i, "q_i")
     c = _finite_point(c, "c")
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
@@ -527,6 +556,8 @@ def control_velocity(
     u = np.array([gain * nx * f + k_t * tx * g, gain * ny * f + k_t * ty * g])
     if params.feedforward and c_dot is not None:
         u = u + _finite_point(c_dot, "c_dot")
+    if spacing is not None:
+        u = u + spacing
     if params.contact_guard:
         distance = 2 * params.element_radius + params.contact_guard_distance
         u = contact_guard(u, q_i, q_nbrs, distance, params.contact_guard_rule)
@@ -845,6 +876,7 @@ class CagingController:
     quorum: int = 0
     _members: frozenset[str] = frozenset()
     regressions: dict[str, int] = field(default_factory=dict)  # TRANSPORT → SURROUND, by cause
+    _adjacent_at: tuple[Array, Array] | None = None  # this step's i+ and i− positions
 
     @property
     def mode(self) -> Mode:
@@ -867,13 +899,15 @@ class CagingController:
         reference: Array | None = None,
         reference_velocity: Array | None = None,
         global_closure: bool | None = None,
+        holding: bool = False,
     ) -> Decision:
         """One control period.
 
         `q` is this robot's point P, `object_centre` the object's reference point as the tracker
         reports it, `reference` the transport reference c(t) when the trajectory is running (None
         holds the cage on the object). `global_closure`, when given, replaces the local closure
-        estimate (the paper's hardware runs, where a supervisor broadcast it).
+        estimate (the paper's hardware runs, where a supervisor broadcast it). `holding`: the
+        reference rests at the goal (`gain_orbit_hold`).
         """
         p = self.params
         q = _finite_point(q, "q")
@@ -891,6 +925,7 @@ class CagingController:
         nbr_q = neighbours.positions[dist2 <= p.sensing_radius**2]
 
         # Quorum and closure (eqs 17-22), among neighbours caging (SURROUND or TRANSPORT).
+        self._adjacent_at = None
         quorum, closure_flag, i_plus, i_minus = self._quorum_step(
             q, centre, cage, neighbours, np.sqrt(dist2)
         )
@@ -937,7 +972,8 @@ class CagingController:
                 p.gain(new_mode),
                 p,
                 reference_velocity if new_mode == Mode.TRANSPORT else None,
-                p.orbit_gain(new_mode),
+                p.orbit_gain(new_mode, holding),
+                self._spacing(q, centre, cage, new_mode),
             )
         v, w = unicycle_command(u, theta, p.offset, p.v_max, p.w_max)
         return Decision(
@@ -953,6 +989,29 @@ class CagingController:
             outside_workspace=outside,
             left_transport=left,
         )
+
+    def _spacing(self, q: Array, centre: Array, cage: Cage, mode: Mode) -> Array | None:
+        """The even-spacing velocity (`spacing_gain`): along t_i, towards the middle of i± on the
+        ring; None when off, not caging, or an adjacent agent is off the ring."""
+        p = self.params
+        if not p.spacing_gain or mode == Mode.APPROACH or self._adjacent_at is None:
+            return None
+        ahead, behind = self._adjacent_at
+        if (
+            max(
+                distance_to_cage(ahead, centre, cage.radius),
+                distance_to_cage(behind, centre, cage.radius),
+            )
+            > p.d_near
+        ):
+            return None
+        angle = math.atan2(q[1] - centre[1], q[0] - centre[0])
+        plus = _wrap_angle(math.atan2(ahead[1] - centre[1], ahead[0] - centre[0]) - angle)
+        minus = _wrap_angle(angle - math.atan2(behind[1] - centre[1], behind[0] - centre[0]))
+        if plus <= 0 or minus <= 0:
+            return None  # i± not on their sides of the circle (a robot off the ring's order)
+        _, t_i = frame_vectors(q, centre)
+        return t_i * (p.spacing_gain * cage.radius * (plus - minus) / 2)
 
     def _quorum_step(
         self, q: Array, centre: Array, cage: Cage, neighbours: NeighbourStates, dist: Array
@@ -977,12 +1036,18 @@ class CagingController:
         closed = closure(quorum, q_plus, q_minus, cage.n_min)  # eq 22
         plus_id = ids[idx[a]] if a is not None else None
         minus_id = ids[idx[b]] if b is not None else None
+        if a is not None and b is not None:
+            self._adjacent_at = (neighbours.positions[idx[a]], neighbours.positions[idx[b]])
         return quorum, closed, plus_id, minus_id
 
 
 # ---------------------------------------------------------------------------------------------
 # Validation helpers
 # ---------------------------------------------------------------------------------------------
+
+
+def _wrap_angle(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def _argmax_where(score: Array, mask: NDArray[np.bool_]) -> int | None:

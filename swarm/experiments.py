@@ -110,6 +110,8 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "gain_orbit_transport=0.05": ({"gain_orbit_transport": 0.05}, {}),
     "endgame=off": ({"endgame": "off"}, {}),  # the paper's robots stop where the path ends
     "local_governor=off": ({"local_governor": False}, {}),  # c(t) as broadcast
+    "spacing_gain=0": ({"spacing_gain": 0.0}, {}),  # eqs 12-13 alone space the ring
+    "gain_orbit_hold=off": ({"gain_orbit_hold": None}, {}),  # K_T of TRANSPORT at the goal too
 }
 
 

@@ -59,18 +59,27 @@ class LocalReference:
         self._shared = 0.0  # the broadcast's own reference time at the last step
         self._filtered: Array | None = None
         self._last: float | None = None
+        self._holding = False
 
     @property
     def adapts(self) -> bool:
         return self.params.local_governor or self.params.endgame != "off"
+
+    @property
+    def holding(self) -> bool:
+        """Whether this robot's reference rested at the goal at its last step."""
+        return self._holding
 
     def reference(
         self, traj: Trajectory, now: float, observed: Array, cage: Cage
     ) -> tuple[Array | None, Array]:
         """(c, ċ) for this robot this period, from the broadcast `traj` and its view `observed`
         of the object's reference point."""
+        self._holding = False
         if not self.adapts or traj.origin is None or traj.t0 is None:
-            return reference(traj, now)
+            c, c_dot = reference(traj, now)
+            self._holding = c is not None and path_done(traj, reference_time(traj, now))
+            return c, c_dot
         p = self.params
         shared = reference_time(traj, now)
         key = _path_key(traj)
@@ -92,7 +101,10 @@ class LocalReference:
             self.tau = shared
             c, c_dot = reference(traj, now)
         assert c is not None
-        if p.endgame == "off" or not path_done(traj, self.tau):
+        if not path_done(traj, self.tau):
+            return c, c_dot
+        self._holding = True
+        if p.endgame == "off":
             return c, c_dot
         goal = final_point(traj)
         assert goal is not None

@@ -7,6 +7,7 @@ call into swarm.behaviors; the literal values beside it were computed with it on
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -106,7 +107,7 @@ def test_each_mode_uses_its_own_gains(mode, k_n, k_t):
     K_N = 30 and the common K_T, `gain_orbit_transport` unset): a controller that used the
     SURROUND gains in TRANSPORT, or the reverse, fails here."""
     assert (P.gain(mode), P.orbit_gain(mode)) == (k_n, k_t)
-    params = replace_guard(P)
+    params = replace_guard(replace(P, spacing_gain=0.0))  # eq 14 alone
     shape = torus()
     cage = Cage(shape.d_min, shape.d_max, 0.08, R_CAGE, 5, 12)
     ctl = CagingController(params)
@@ -127,3 +128,45 @@ def test_each_mode_uses_its_own_gains(mode, k_n, k_t):
     assert d.u[1] == pytest.approx(h["uy"], rel=1e-12)
     swapped = hand(k_n=10.0 if k_n == 30.0 else 30.0, k_t=0.35 if k_t == 0.05 else 0.05)
     assert abs(d.u[0] - swapped["ux"]) > 0.1
+
+
+def _ring_step(angles: dict[str, float], params: ControllerParams, holding: bool = False):
+    """One TRANSPORT step of a robot at angle 0 on the L's circle with neighbours at `angles`."""
+    r = 0.88
+    cage = Cage(0.6, 1.2, 0.08, r, 7, 18)
+    ctl = CagingController(params)
+    ctl.mode_state = b.ModeState(mode=Mode.TRANSPORT)
+    ctl.quorum = 7
+    pts = np.array([[r * math.cos(a), r * math.sin(a)] for a in angles.values()])
+    neighbours = NeighbourStates(
+        positions=pts,
+        modes=np.full(len(pts), int(Mode.TRANSPORT)),
+        quorum=np.full(len(pts), 7),
+        ids=tuple(angles),
+    )
+    q = np.array([r, 0.0])
+    return ctl.step(q, math.pi / 2, np.zeros(2), cage, neighbours, np.zeros(2), holding=holding)
+
+
+def test_even_spacing_moves_a_robot_to_the_middle_of_its_adjacent_agents():
+    """i+ 0.9 rad ahead, i− 0.5 rad behind: the spacing velocity is k_s r_cage (0.9 − 0.5)/2
+    along t_i = (0, 1); with k_s = 0 (the paper) it is absent, and it is all the difference."""
+    angles = {"ahead": 0.9, "behind": -0.5}
+    paper = replace_guard(ControllerParams(spacing_gain=0.0))
+    spaced = replace_guard(ControllerParams(spacing_gain=0.5))
+    d0, d1 = _ring_step(angles, paper), _ring_step(angles, spaced)
+    assert (d0.i_plus, d0.i_minus) == ("ahead", "behind")
+    assert d1.u - d0.u == pytest.approx([0.0, 0.5 * 0.88 * 0.4 / 2], abs=1e-12)
+    even = {"ahead": 0.7, "behind": -0.7}
+    assert _ring_step(even, spaced).u == pytest.approx(_ring_step(even, paper).u, abs=1e-12)
+
+
+def test_a_reference_at_rest_at_the_goal_orbits_with_the_hold_gain():
+    p = ControllerParams()
+    assert p.orbit_gain(Mode.TRANSPORT, holding=True) == p.gain_orbit_hold == 0.05
+    assert p.orbit_gain(Mode.TRANSPORT) == p.gain_orbit == 0.35
+    assert p.orbit_gain(Mode.SURROUND, holding=True) == 0.35
+    angles = {"ahead": 0.7, "behind": -0.7}
+    params = replace_guard(p)
+    moving, holding = _ring_step(angles, params), _ring_step(angles, params, holding=True)
+    assert not np.allclose(moving.u, holding.u)
