@@ -23,8 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from swarm.scenario import Scenario
+from swarm.shapes import PAPER_OBJECTS
 
 N_TOP = 20  # the paper's largest team
+N_CAP = 100  # the largest team of the other objects
 
 # Table II's bands and the paper's trial counts per band (docs/EXPERIMENTS.md, E1).
 PAPER_TRIALS = {
@@ -56,6 +58,14 @@ def team_sizes(obj: str, controller: dict[str, Any] | None = None) -> tuple[int,
     """(n_min, n_max) of an object's cage (eqs 15–16 with the configured rules)."""
     cage = Scenario(object=obj, controller=dict(controller or {})).cage()
     return cage.n_min, cage.n_max
+
+
+def team_top(obj: str, controller: dict[str, Any] | None = None) -> int:
+    """Table II's largest team: the paper's 20 for its objects, n_max + 4 (at most 100) for
+    others."""
+    if obj in PAPER_OBJECTS:
+        return N_TOP
+    return min(team_sizes(obj, controller)[1] + 4, N_CAP)
 
 
 def _scenario(extra: dict[str, Any] | None, **fields: Any) -> Scenario:
@@ -142,16 +152,17 @@ def table2_trials(
     rows: Iterable[str] = tuple(SUPERVISOR_ROWS),
     experiment: str = "table2",
 ) -> list[Trial]:
-    """E1: n from n_min to 20, equal trials per n within a band, at least the paper's count per
-    band; starts, a 2 m waypoint and a 600 s timeout as in docs/EXPERIMENTS.md. Each supervisor row
-    runs the same seeds, so the rows differ by the supervisor alone."""
+    """E1: n from n_min to 20 (other objects: `team_top`), equal trials per n within a band, at
+    least the paper's count per band (other objects: `per_band`, or 1); starts, a 2 m waypoint
+    and a 600 s timeout as in docs/EXPERIMENTS.md. Each supervisor row runs the same seeds, so
+    the rows differ by the supervisor alone."""
     per_band = per_band or PAPER_TRIALS
     trials = []
     for row in _rows(rows):
         extra = {**SUPERVISOR_ROWS[row], **(scenario or {})}
         for obj in objects:
             n_min, n_max = team_sizes(obj, controller)
-            ns = sorted(sizes) if sizes is not None else list(range(n_min, N_TOP + 1))
+            ns = sorted(sizes) if sizes is not None else list(range(n_min, team_top(obj) + 1))
             for band in ("small", "large"):
                 band_ns = [n for n in ns if (n <= n_max) == (band == "small")]
                 if not band_ns:

@@ -1,8 +1,9 @@
 """Scenarios: what a run puts on the floor and asks of the swarm, from a TOML file or the CLI.
 
 Like an ARGoS experiment file: the object, the robots' start region, the trajectory, the clock and
-the seed, plus optional overrides of controller parameters. An object may be `torus`, `L`, or a
-path to a TOML file with an `[object]` table: `vertices = [[x, y], ...]`, `mass`, `friction`.
+the seed, plus optional overrides of controller parameters. An object may be one of
+`swarm.shapes.NAMED` (`torus`, `L`, `box`, `tee`, `beam`), or a path to a TOML file with an
+`[object]` table: `vertices = [[x, y], ...]`, `mass`, `friction`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm.behaviors import Cage, ControllerParams
-from swarm.shapes import ObjectShape, l_shape, polygon, torus
+from swarm.shapes import NAMED, ObjectShape, polygon
 
 EXPECT_RADIUS = 3.5  # lockstep barrier: robots within this distance (m, truth) are waited for
 # Neighbour cells are wider than the radius that must be heard by this much, more than a robot
@@ -91,12 +92,8 @@ class Scenario:
             )
 
     def shape(self) -> ObjectShape:
-        if self.object == "torus":
-            shape = torus()
-        elif self.object == "L":
-            shape = l_shape()
-        else:
-            shape = load_object(Path(self.object))
+        make = NAMED.get(self.object)
+        shape = make() if make is not None else load_object(Path(self.object))
         overrides = {}
         if self.object_mass is not None:
             overrides["mass"] = self.object_mass
@@ -197,7 +194,7 @@ def load_scenario(path: Path, **overrides: Any) -> Scenario:
     unknown = set(data) - known
     if unknown:
         raise ValueError(f"scenario file {path}: unknown keys {sorted(unknown)}")
-    if "object" in data and data["object"] not in ("torus", "L"):
+    if "object" in data and data["object"] not in NAMED:
         data["object"] = str((path.parent / data["object"]).resolve())
     if data.get("goal") is not None:
         data["goal"] = tuple(data["goal"])

@@ -1,4 +1,5 @@
-"""Object descriptions: the torus (a ring), the L shape and any simple polygon.
+"""Object descriptions: the torus (a ring), the L shape, three shapes of our own (a box, a T and a
+beam) and any simple polygon.
 
 Everything the caging controller needs from an object is *computed* from its outline, never typed
 in: D_min (the smallest gap it passes through, i.e. the minimum width of its convex hull), D_max
@@ -9,6 +10,7 @@ Coordinates are metres in the object's own frame.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -148,3 +150,54 @@ def polygon(
 ) -> ObjectShape:
     """Any simple polygon (convex or not), vertices in metres."""
     return ObjectShape(name, np.asarray(vertices, dtype=float), mass=mass, friction=friction)
+
+
+def box(
+    length: float = 0.9, width: float = 0.6, mass: float = 3.0, friction: float = 0.5
+) -> ObjectShape:
+    """A convex object: a `length` × `width` rectangle (beyond the paper)."""
+    if not 0.0 < width <= length:
+        raise ValueError(f"box: need 0 < width <= length, got {width}, {length}")
+    outline = np.array([[0, 0], [length, 0], [length, width], [0, width]], dtype=float)
+    return ObjectShape("box", outline, mass=mass, friction=friction)
+
+
+def tee(
+    bar: float = 1.0,
+    bar_width: float = 0.2,
+    stem: float = 0.8,
+    stem_width: float = 0.2,
+    mass: float = 3.0,
+    friction: float = 0.5,
+) -> ObjectShape:
+    """A T: two notches under its bar, and its mass off the reference point (beyond the
+    paper)."""
+    if not 0.0 < stem_width < bar:
+        raise ValueError(f"tee: stem_width must be in (0, bar), got {stem_width}")
+    if not (bar_width > 0.0 and stem > 0.0):
+        raise ValueError("tee: bar_width and stem must be > 0")
+    s, b, top = stem_width / 2, bar / 2, stem + bar_width
+    outline = np.array(
+        [[-s, 0], [s, 0], [s, stem], [b, stem], [b, top], [-b, top], [-b, stem], [-s, stem]],
+        dtype=float,
+    )
+    return ObjectShape("tee", outline, mass=mass, friction=friction)
+
+
+def beam(
+    length: float = 14.0, width: float = 0.6, mass: float = 20.0, friction: float = 0.5
+) -> ObjectShape:
+    """A long beam whose cage takes 50 robots and more (beyond the paper)."""
+    shape = box(length, width, mass, friction)
+    return ObjectShape("beam", shape.outline, mass=mass, friction=friction)
+
+
+# The objects a scenario names (any other is a path to an object file).
+NAMED: dict[str, Callable[[], ObjectShape]] = {
+    "torus": torus,
+    "L": l_shape,
+    "box": box,
+    "tee": tee,
+    "beam": beam,
+}
+PAPER_OBJECTS = ("torus", "L")

@@ -79,3 +79,26 @@ def test_bad_mass_and_friction_are_rejected():
         polygon([[0, 0], [1, 0], [0, 1]], mass=1.0, friction=float("nan"))
     with pytest.raises(ValueError, match="width"):
         torus(width=0.5)
+
+
+def test_the_shapes_beyond_the_paper_span_convex_notched_and_large():
+    """A convex box, a T with two notches and its mass off the reference point, and a beam whose
+    cage takes 50 robots and more; Table II's harness runs them from n_min to n_max + 4 (at most
+    100)."""
+    import shapely
+
+    from swarm.experiments import team_top
+    from swarm.scenario import Scenario
+    from swarm.shapes import NAMED, beam, box, tee
+
+    assert {"torus", "L", "box", "tee", "beam"} <= set(NAMED)
+    b = box()
+    assert shapely.Polygon(b.outline).convex_hull.area == pytest.approx(b.area)
+    t = tee()
+    assert shapely.Polygon(t.outline).convex_hull.area > 1.3 * t.area  # the notches
+    centroid = shapely.Polygon(t.outline).centroid
+    assert np.hypot(centroid.x - t.centre[0], centroid.y - t.centre[1]) > 0.05
+    cage = Scenario(object="beam").cage()
+    assert beam().d_min == pytest.approx(0.6) and 50 <= cage.n_min <= 100 < cage.n_max
+    assert team_top("beam") == 100 and team_top("L") == 20
+    assert team_top("box") == Scenario(object="box").cage().n_max + 4
