@@ -31,6 +31,7 @@ from swarm.messages import (
     WorldTruth,
     encode,
 )
+from swarm.shapes import NAMED
 from swarm.trajectory import path_points, reference
 
 log = logging.getLogger("dashboard")
@@ -375,7 +376,7 @@ class Dashboard:
             remove = g.add_button("Remove a robot")
             add.on_click(lambda _: self.send_launcher("add"))
             remove.on_click(lambda _: self.send_launcher("remove"))
-            self.object_pick = g.add_dropdown("Object", ("torus", "L"), initial_value="torus")
+            self.object_pick = g.add_dropdown("Object", tuple(NAMED), initial_value="torus")
             use_object = g.add_button("Use this object (before Start)")
             use_object.on_click(lambda _: self.send_launcher("object", self.object_pick.value))
             self.show_links = g.add_checkbox("Show i+/i- links", initial_value=True)

@@ -360,8 +360,12 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                         )
                         continue
                     try:
-                        sc = replace(sc, object=msg.object)
-                        sc.shape()
+                        changed = replace(sc, object=msg.object)
+                        if changed.robots:
+                            changed.check_team()
+                        else:
+                            changed.shape()
+                        sc = changed
                     except ValueError as exc:
                         log.warning("object change refused: %s", exc)
                         continue

@@ -62,8 +62,10 @@ class Scenario:
     laser_beams: int = 61
     laser: bool = True  # off: no scans at all (the caging uses positions only; large teams)
     global_closure: bool = False
-    reference_governor: bool = True  # supervisor holds c(t) while the object lags (see supervisor)
-    goal_correction: bool = True  # supervisor nudges c at the end until the object is home
+    # The supervisor's alternatives to the robots' own local_governor and endgame (off: the
+    # robots pace and finish the transport themselves).
+    reference_governor: bool = False  # hold c(t) while the tracked object lags (see supervisor)
+    goal_correction: bool = False  # nudge c at the end until the tracked object is home
     # Neighbour discovery by spatial cells of this size (m): an agent hears only the states in
     # the cells around it, not all N. 0: everyone hears everyone (the default).
     state_cells: float = 0.0

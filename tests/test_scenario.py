@@ -62,8 +62,8 @@ def test_scenario_defaults_are_the_papers_setup():
 def test_reference_governor_switch_reaches_the_supervisor():
     from swarm.supervisor import DEFAULT_GOVERNOR, governor_for
 
-    assert governor_for(Scenario()) == DEFAULT_GOVERNOR
-    assert governor_for(Scenario(reference_governor=False)) is None
+    assert governor_for(Scenario(reference_governor=True)) == DEFAULT_GOVERNOR
+    assert governor_for(Scenario()) is None  # the robots pace themselves (local_governor)
 
 
 def _big_polygon(tmp_path, side: float = 6.0):
