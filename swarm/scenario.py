@@ -177,12 +177,16 @@ def load_object(path: Path) -> ObjectShape:
     table = data.get("object")
     if not isinstance(table, dict) or "vertices" not in table:
         raise ValueError(f"object file {path}: needs an [object] table with vertices")
-    return polygon(
-        table["vertices"],
-        mass=float(table.get("mass", 2.0)),
-        friction=float(table.get("friction", 0.5)),
-        name=path.stem,
-    )
+    values = {}
+    for key, default in (("mass", 2.0), ("friction", 0.5)):
+        raw = table.get(key, default)
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            raise ValueError(f"object file {path}: [object] {key} must be a number, got {raw!r}")
+        values[key] = float(raw)
+    try:
+        return polygon(table["vertices"], name=path.stem, **values)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"object file {path}: [object] {exc}") from exc
 
 
 def load_scenario(path: Path, **overrides: Any) -> Scenario:

@@ -51,6 +51,14 @@ def test_bad_object_files_say_what_is_wrong(tmp_path):
         load_object(path)
     with pytest.raises(ValueError, match="object file"):
         load_object(tmp_path / "missing.toml")
+    path.write_text('[object]\nvertices = [[0, 0], [1, 0], [0, 1]]\nmass = "heavy"\n')
+    with pytest.raises(
+        ValueError, match=r"obj.toml: \[object\] mass must be a number, got 'heavy'"
+    ):
+        load_object(path)
+    path.write_text("[object]\nvertices = [[0, 0], [1, 0], [1]]\n")
+    with pytest.raises(ValueError, match=r"obj.toml: \[object\]"):
+        load_object(path)
 
 
 def test_scenario_defaults_are_the_papers_setup():
