@@ -41,7 +41,10 @@ DISTRIBUTIONS = {
     "humble": Stores.ROS2_HUMBLE,
     "jazzy": Stores.ROS2_JAZZY,
     "kilted": Stores.ROS2_KILTED,
+    "rolling": Stores.LATEST,
 }
+# rmw_zenoh on Humble predates REP 2011: its keys and tokens carry this placeholder for the hash.
+HUMBLE_TYPE_HASH = "TypeHashNotSupported"
 
 Style = Literal["rmw_zenoh", "bridge"]
 
@@ -128,7 +131,11 @@ def typestore(distribution: str = "jazzy") -> Any:
 
 @functools.cache
 def type_hash(msgtype: str, distribution: str = "jazzy") -> str:
-    """REP 2011's RIHS01 hash of a message type, from its definition in `distribution`."""
+    """REP 2011's RIHS01 hash of a message type, from its definition in `distribution` (Humble,
+    which has no type hashes: rmw_zenoh's placeholder)."""
+    if distribution == "humble":
+        typestore(distribution).types[msgtype]  # an unknown type still fails here
+        return HUMBLE_TYPE_HASH
     return typestore(distribution).hash_rihs01(msgtype)
 
 

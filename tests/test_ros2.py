@@ -35,6 +35,23 @@ def test_type_hash_matches_the_published_values():
     )
 
 
+def test_humble_keys_and_tokens_carry_the_placeholder_hash():
+    """rmw_zenoh on Humble has no type hashes (REP 2011 came later): its data keys and tokens
+    carry `TypeHashNotSupported`, as the Humble branch's design notes show; publishing there with
+    an RIHS01 hash would reach no Humble subscriber."""
+    humble = Ros2Layout(distribution="humble")
+    assert type_hash(ri.TWIST, "humble") == "TypeHashNotSupported"
+    key = humble.topic_key("/r01/cmd_vel", ri.TWIST, type_hash(ri.TWIST, "humble"))
+    assert key == "0/r01/cmd_vel/geometry_msgs::msg::dds_::Twist_/TypeHashNotSupported"
+    token = entity_token(
+        humble, "ab" * 16, 0, 10, "MP", "/", "talker", "/chatter", "std_msgs/msg/String", Qos()
+    )
+    assert "/std_msgs::msg::dds_::String_/TypeHashNotSupported/" in token
+    assert type_hash(ri.TWIST, "rolling").startswith("RIHS01_")
+    with pytest.raises(KeyError):
+        type_hash("geometry_msgs/msg/NoSuchType", "humble")
+
+
 def test_twist_cdr_is_byte_exact():
     data = serialize(ri.twist_msg(0.25, -1.5), ri.TWIST)
     assert data == CDR_LE + struct.pack("<6d", 0.25, 0.0, 0.0, 0.0, 0.0, -1.5)
