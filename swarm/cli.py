@@ -339,6 +339,13 @@ def _experiment(args: argparse.Namespace) -> int:
         for kind, path in doc_table_blocks(doc.read_text()):
             print(f"{doc}: {kind} from {path}")
         return 0
+    elif args.format:  # report --format csv|parquet: one row per trial
+        from swarm.results import write_trials
+
+        rows = ex.load_results(out / "results.jsonl")
+        path = write_trials(rows, out / f"trials.{args.format}", args.format)
+        print(f"{path}: {len(rows)} trials")
+        return 0
     else:  # report: tables and figures again from what the results file holds
         rows = ex.load_results(out / "results.jsonl")
         experiment = rows[0]["experiment"] if rows else ""
@@ -497,6 +504,11 @@ def build_parser() -> argparse.ArgumentParser:
         "three, table3 alone,both); ablation: the one row it runs (default both)",
     )
     p.add_argument("--deviations", help="ablation: which deviations (default: all)")
+    p.add_argument(
+        "--format",
+        choices=["csv", "parquet"],
+        help="report: one row per trial as trials.csv or trials.parquet (parquet needs pyarrow)",
+    )
     p.add_argument(
         "--doc",
         help="report: refresh the results tables of this Markdown file (run from the repository)",

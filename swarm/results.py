@@ -532,3 +532,65 @@ def refresh_doc_tables(text: str, root: Path) -> str:
 def doc_table_blocks(text: str) -> list[tuple[str, str]]:
     """(kind, path) of every results block in `text`."""
     return [(m["kind"], m["path"]) for m in _BLOCK.finditer(text)]
+
+
+# --- one row per trial, for pandas and polars ---------------------------------------------------
+
+_NOT_METRICS = {"id", "experiment", "labels", "seed", "scenario", "controller"}
+
+
+def trial_rows(rows: list[Row]) -> list[dict[str, Any]]:
+    """One flat row per trial: id, experiment, seed, its labels, every scenario and controller
+    key whose value varies in the batch (`scenario.` and `controller.` prefixed), and every
+    metric of the run report (dicts flattened with a `.`: `regressions_by_cause.quorum`)."""
+    varying: dict[str, list[str]] = {}
+    for part in ("scenario", "controller"):
+        keys = sorted({k for r in rows for k in r.get(part, {})})
+        varying[part] = [
+            k for k in keys if len({json.dumps(r.get(part, {}).get(k)) for r in rows}) > 1
+        ]
+    out = []
+    for r in rows:
+        flat: dict[str, Any] = {"id": r["id"], "experiment": r["experiment"], "seed": r["seed"]}
+        flat.update({f"label.{k}": v for k, v in r.get("labels", {}).items()})
+        for part, keys in varying.items():
+            flat.update({f"{part}.{k}": _cell(r.get(part, {}).get(k)) for k in keys})
+        for key, value in r.items():
+            if key in _NOT_METRICS:
+                continue
+            if isinstance(value, dict):
+                flat.update({f"{key}.{k}": _cell(v) for k, v in value.items()})
+            else:
+                flat[key] = _cell(value)
+        out.append(flat)
+    return out
+
+
+def _cell(value: Any) -> Any:
+    """A scalar for a table cell: lists and dicts as JSON text."""
+    return json.dumps(value) if isinstance(value, list | dict | tuple) else value
+
+
+def write_trials(rows: list[Row], path: Path, fmt: str) -> Path:
+    """`trial_rows` as CSV, or as Parquet (needs the `parquet` extra: pyarrow)."""
+    table = trial_rows(rows)
+    columns = list(dict.fromkeys(k for row in table for k in row))
+    if fmt == "csv":
+        import csv
+
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns)
+            writer.writeheader()
+            writer.writerows(table)
+        return path
+    if fmt == "parquet":
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise ValueError(
+                "--format parquet needs pyarrow: pip install 'swarm-caging[parquet]'"
+            ) from None
+        pq.write_table(pa.Table.from_pylist(table), path)
+        return path
+    raise ValueError(f"unknown table format {fmt!r}; known: csv, parquet")

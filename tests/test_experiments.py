@@ -206,3 +206,35 @@ def test_sweeps_summary_pools_each_value_over_its_cells(tmp_path):
     lines = sweeps_summary(tmp_path, {"length_unit": 0.4}).splitlines()
     assert lines[2] == "| `length_unit` | 0.4 | 2/2 | 15.0 | 65.0 | 0 | yes |"
     assert lines[3] == "| `length_unit` | 0.8 | 1/2 | 5.0 | 200.0 | 3 |  |"
+
+
+def test_report_writes_one_csv_row_per_trial_of_the_table2_batch(tmp_path):
+    """`swarm experiment report --format csv`: the Table II batch as 256 rows that a CSV reader
+    (pandas, polars) takes, with the labels, the scenario keys that vary, and every metric."""
+    import csv
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    batch = Path(__file__).parent.parent / "docs" / "results" / "table2-evaluation"
+    shutil.copy(batch / "results.jsonl", tmp_path / "results.jsonl")
+    command = [sys.executable, "-m", "swarm", "experiment", "report"]
+    done = subprocess.run(
+        [*command, "--format", "csv", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    table = list(csv.DictReader((tmp_path / "trials.csv").open()))
+    source = [json.loads(line) for line in (tmp_path / "results.jsonl").open()]
+    assert len(table) == len(source) == 256
+    first, row = source[0], table[0]
+    assert row["id"] == first["id"] and int(row["seed"]) == first["seed"]
+    assert row["label.object"] == first["labels"]["object"]
+    assert int(row["scenario.robots"]) == first["scenario"]["robots"]  # varies in the batch
+    assert "scenario.eps" not in row  # the same in every trial
+    assert float(row["t_first_closure"]) == pytest.approx(first["t_first_closure"])
+    assert int(row["regressions_by_cause.quorum"]) == first["regressions_by_cause"]["quorum"]
+    assert row["success"] == str(first["success"])
