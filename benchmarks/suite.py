@@ -218,7 +218,8 @@ def main() -> None:
     )
     print("|---:|---:|---:|---:|---:|---:|---:|")
     out["lockstep"] = []
-    for n in (2,) if q else (4, 20):
+    # `swarm up` refuses a team that cannot close the cage: 4 on the torus is the fewest.
+    for n in (4,) if q else (4, 20):
         floor_x = lockstep_rate(n, 2.0 if q else 5.0) * DT
         states_x = lockstep_rate(n, 2.0 if q else 5.0, broadcast=True) * DT
         rate, decide_us = lockstep_project(n, 2.0 if q else 10.0)
