@@ -267,7 +267,7 @@ class LauncherCommand(Message, frozen=True):
 
     seq: Count
     action: Literal["add", "remove", "object"]
-    object: str | None = None  # "torus", "L" or a path, with action "object"
+    object: str | None = None  # a name of swarm.shapes.NAMED or a path, with action "object"
 
 
 class WorldCommand(Message, frozen=True):

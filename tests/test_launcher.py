@@ -51,7 +51,7 @@ def test_operator_adds_removes_robots_and_swaps_the_object(tmp_path):
             "swarm",
             "up",
             "--robots",
-            "2",
+            "4",
             "--clock",
             "realtime",
             "--no-dashboard",
@@ -72,20 +72,25 @@ def test_operator_adds_removes_robots_and_swaps_the_object(tmp_path):
     try:
         time.sleep(1.0)
         session = zenoh.open(bus.client_config(f"tcp/127.0.0.1:{port}"))
-        wait_until(lambda: len(alive_robots(session, keys)) == 2, 20, "two robots")
+        wait_until(lambda: len(alive_robots(session, keys)) == 4, 20, "four robots")
         session.put(keys.launcher_control, encode(LauncherCommand(seq=1, action="add")))
-        wait_until(lambda: len(alive_robots(session, keys)) == 3, 20, "a third robot")
+        wait_until(lambda: len(alive_robots(session, keys)) == 5, 20, "a fifth robot")
         session.put(keys.launcher_control, encode(LauncherCommand(seq=2, action="remove")))
-        wait_until(lambda: len(alive_robots(session, keys)) == 2, 20, "back to two")
+        wait_until(lambda: len(alive_robots(session, keys)) == 4, 20, "back to four")
         assert world_object(session, keys) == "torus"
+        # The L's cage needs six robots: refused, the torus stays; the T's takes four.
         session.put(
             keys.launcher_control, encode(LauncherCommand(seq=3, action="object", object="L"))
         )
-        wait_until(lambda: world_object(session, keys) == "L", 30, "the L on the floor")
+        session.put(
+            keys.launcher_control, encode(LauncherCommand(seq=4, action="object", object="tee"))
+        )
+        wait_until(lambda: world_object(session, keys) == "tee", 30, "the T on the floor")
         time.sleep(2.0)  # the new supervisor is up
         session.put(keys.supervisor_control, encode(SupervisorControl(seq=1, flag="abort")))
         out, _ = up.communicate(timeout=40)
-        assert "object is now L" in out
+        assert "object change refused: scenario: 4 robots on 'L'" in out
+        assert "object is now tee" in out
         assert '"phase": "aborted"' in out
     finally:
         if session is not None:
