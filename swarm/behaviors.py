@@ -106,18 +106,18 @@ class ControllerParams:
     cage_radius_rule: Literal["enclosing", "eq3"] = "enclosing"
     # Deviation (off in fidelity runs): add the reference velocity c-dot in TRANSPORT.
     feedforward: bool = False
-    # Deviations (named): the robot's own reference (swarm/local_reference.py). The paper's
-    # robots follow the broadcast c(t) as it is. `local_governor`: each robot's clock on the
-    # path runs at a rate that falls from 1 to 0 as the error between c and its view of the
-    # object grows from `local_governor_resume` to `local_governor_hold` r_cage. `endgame`
-    # "integral": once the path is done, each robot moves its centre by k ∫ (goal − its view of
-    # the object) dt, |offset| ≤ λ r_cage, resting within `endgame_deadband` (eps + l).
     # Deviation (named): even spacing on the ring. Eqs 12-13 let followers queue behind a
     # leader, so a team near n_min leaves one wide gap and closure flickers. With a gain > 0 a
     # caging robot whose adjacent agents i± are on the ring also moves along t_i by
     # k_s r_cage (Δ⁺ − Δ⁻)/2, Δ± the angles about c to i+ ahead and i− behind (k_s, 1/s; 0:
     # the paper).
     spacing_gain: float = 0.5
+    # Deviations (named): the robot's own reference (swarm/local_reference.py). The paper's
+    # robots follow the broadcast c(t) as it is. `local_governor`: each robot's clock on the
+    # path runs at a rate that falls from 1 to 0 as the error between c and its view of the
+    # object grows from `local_governor_resume` to `local_governor_hold` r_cage. `endgame`
+    # "integral": once the path is done, each robot moves its centre by k ∫ (goal − its view of
+    # the object) dt, |offset| ≤ λ r_cage, resting within `endgame_deadband` (eps + l).
     local_governor: bool = True
     local_governor_resume: float = 0.4
     local_governor_hold: float = 0.6
@@ -170,24 +170,14 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.quorum_hysteresis must be >= 0, got {self.quorum_hysteresis}"
             )
-        if self.gain_orbit_hold is not None and not (
-            isinstance(self.gain_orbit_hold, int | float)
-            and math.isfinite(self.gain_orbit_hold)
-            and self.gain_orbit_hold >= 0
-        ):
-            raise ValueError(
-                "ControllerParams.gain_orbit_hold must be None or a finite number >= 0, "
-                f"got {self.gain_orbit_hold}"
-            )
-        if self.gain_orbit_transport is not None and not (
-            isinstance(self.gain_orbit_transport, int | float)
-            and math.isfinite(self.gain_orbit_transport)
-            and self.gain_orbit_transport >= 0
-        ):
-            raise ValueError(
-                "ControllerParams.gain_orbit_transport must be None or a finite number >= 0, "
-                f"got {self.gain_orbit_transport}"
-            )
+        for name in ("gain_orbit_transport", "gain_orbit_hold"):
+            value = getattr(self, name)
+            if value is not None and not (
+                isinstance(value, int | float) and math.isfinite(value) and value >= 0
+            ):
+                raise ValueError(
+                    f"ControllerParams.{name} must be None or a finite number >= 0, got {value}"
+                )
         if not (math.isfinite(self.spacing_gain) and self.spacing_gain >= 0):
             raise ValueError(
                 "ControllerParams.spacing_gain must be a finite number >= 0, "
