@@ -1,0 +1,70 @@
+"""Trajectories pinned bit for bit: a fixed set of short scenarios and the digest of each run's
+trace and report.
+
+A change of layout, a rename or a refactor must leave every digest as it is; a change of the
+science changes them, and then the new digests go in with the commit that explains why. The
+digests hold for the package versions the project installs (pip's constraints); the trajectory
+itself does not depend on the CPU's kernels (tests/test_reproducible.py).
+"""
+
+import hashlib
+import json
+
+import pytest
+
+from swarm.inprocess import run_inprocess
+from swarm.scenario import Scenario
+
+PAPER_ROBOTS = {
+    "endgame": "off",
+    "local_governor": False,
+    "spacing_gain": 0.0,
+    "gain_orbit_hold": None,
+    "gain_orbit_transport": 0.05,
+}
+SCENARIOS: dict[str, tuple[dict, str]] = {
+    "torus, waypoint, 5 robots": (
+        {"object": "torus", "robots": 5, "seed": 11, "duration": 90.0},
+        "4183bbb5a48a8137",
+    ),
+    "L, governor and goal correction, 7 robots": (
+        {
+            "object": "L",
+            "robots": 7,
+            "seed": 12,
+            "duration": 90.0,
+            "reference_governor": True,
+            "goal_correction": True,
+        },
+        "800caf9f220ed10f",
+    ),
+    "torus, sinusoid, global closure, 4 robots": (
+        {
+            "object": "torus",
+            "robots": 4,
+            "seed": 13,
+            "duration": 90.0,
+            "trajectory": "sinusoidal",
+            "global_closure": True,
+        },
+        "41a2c3a899b0446e",
+    ),
+    "tee, the paper's robots, 8 robots": (
+        {"object": "tee", "robots": 8, "seed": 14, "duration": 90.0, "controller": PAPER_ROBOTS},
+        "5bbf889d424946c4",
+    ),
+}
+
+
+def run_digest(scenario: dict) -> str:
+    """sha256 (16 hex digits) of the run's trace and its report without the wall time."""
+    results, trace = run_inprocess(Scenario(**scenario), trace=True, scans=False)
+    results.pop("wall_time", None)
+    blob = json.dumps([trace, results], sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_trajectory_digest(name):
+    scenario, digest = SCENARIOS[name]
+    assert run_digest(scenario) == digest, f"{name}: the trajectory changed"
