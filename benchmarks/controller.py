@@ -1,7 +1,7 @@
 """Cost of one control step per robot vs the number of neighbours.
 
     python -m benchmarks.controller                  # this checkout
-    python -m benchmarks.controller --against REV    # beside swarm/behaviors.py of commit REV
+    python -m benchmarks.controller --against REV    # beside swarm/control/ of commit REV
 
 Prints a table; numbers are medians over repeated runs on this machine (no assertions anywhere).
 With `--against`, both versions are timed in turns in one process, so the ratio holds even
@@ -23,8 +23,8 @@ from types import ModuleType
 
 import numpy as np
 
-from swarm import behaviors
-from swarm.shapes import torus
+from swarm import control as behaviors
+from swarm.scenario.shapes import torus
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,26 +74,41 @@ def time_step(m: int, repeats: int = 7, inner: int = 400) -> float:
 
 
 def behaviors_at(rev: str) -> ModuleType:
-    """swarm/behaviors.py as it was at commit `rev`, imported under another name."""
-    text = subprocess.run(
-        ["git", "-C", str(ROOT), "show", f"{rev}:swarm/behaviors.py"],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
-    path = Path(tempfile.mkdtemp()) / "behaviors_then.py"
-    path.write_text(text)
-    spec = importlib.util.spec_from_file_location("behaviors_then", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["behaviors_then"] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    """The controller as it was at commit `rev`, imported under another name: swarm/behaviors.py
+    before the layout by concern, the package swarm/control/ after it."""
+
+    def show(path: str) -> str | None:
+        done = subprocess.run(
+            ["git", "-C", str(ROOT), "show", f"{rev}:{path}"], capture_output=True, text=True
+        )
+        return done.stdout if done.returncode == 0 else None
+
+    tmp = Path(tempfile.mkdtemp())
+    single = show("swarm/behaviors.py")
+    if single is not None:
+        (tmp / "behaviors_then.py").write_text(single)
+    else:
+        package = tmp / "behaviors_then"
+        package.mkdir()
+        listing = subprocess.run(
+            ["git", "-C", str(ROOT), "ls-tree", "--name-only", f"{rev}:swarm/control"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()
+        for name in listing:
+            text = show(f"swarm/control/{name}") or ""
+            (package / name).write_text(text.replace("swarm.control", "behaviors_then"))
+    sys.path.insert(0, str(tmp))
+    try:
+        return importlib.import_module("behaviors_then")
+    finally:
+        sys.path.remove(str(tmp))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--against", metavar="REV", help="also time behaviors.py of this commit")
+    parser.add_argument("--against", metavar="REV", help="also time the controller of this commit")
     args = parser.parse_args()
     cases = [(m, close) for m in (0, 5, 20, 50) for close in (False, True) if m or not close]
     if args.against:

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import zenoh
 
-from swarm import bus
-from swarm.launcher import ProcessGroup, dashboard_args, free_port
-from swarm.messages import Pose2D, RobotState, RobotTruth, WorldTruth, encode
+from swarm.protocol import bus
+from swarm.protocol.messages import Pose2D, RobotState, RobotTruth, WorldTruth, encode
+from swarm.run.launcher import ProcessGroup, dashboard_args, free_port
 
 
 def cpu_seconds(pid: int) -> float:

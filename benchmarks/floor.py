@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from swarm import bus
-from swarm.launcher import ProcessGroup, free_port
+from swarm.protocol import bus
+from swarm.run.launcher import ProcessGroup, free_port
 
 PAYLOAD = 80
 

@@ -25,9 +25,9 @@ from typing import Any
 
 import zenoh
 
-from swarm import bus
-from swarm.launcher import free_port
-from swarm.messages import RobotState
+from swarm.protocol import bus
+from swarm.protocol.messages import RobotState
+from swarm.run.launcher import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 _PUBLISHER = """

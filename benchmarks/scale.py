@@ -32,11 +32,11 @@ from typing import Any
 import msgspec
 
 from benchmarks.floor import cpu_cores, rss_mb
-from swarm import bus
-from swarm.inprocess import run_inprocess
-from swarm.launcher import ProcessGroup, free_port
-from swarm.messages import WorldTruth
-from swarm.scenario import load_scenario
+from swarm.protocol import bus
+from swarm.protocol.messages import WorldTruth
+from swarm.run.inprocess import run_inprocess
+from swarm.run.launcher import ProcessGroup, free_port
+from swarm.scenario.config import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 HUNDRED = ROOT / "benchmarks/scale/hundred.toml"

@@ -24,9 +24,9 @@ from benchmarks.controller import time_step
 from benchmarks.floor import cpu_cores, rss_mb
 from benchmarks.floor import measure as floor
 from benchmarks.world import lockstep_rate, per_step_costs, start_responders, tick_rate
-from swarm.inprocess import run_inprocess
-from swarm.launcher import ProcessGroup, free_port
-from swarm.scenario import Scenario
+from swarm.run.inprocess import run_inprocess
+from swarm.run.launcher import ProcessGroup, free_port
+from swarm.scenario.config import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.05

@@ -23,11 +23,11 @@ from pathlib import Path
 import msgspec
 import zenoh
 
-from swarm import bus
-from swarm.launcher import ProcessGroup, free_port
-from swarm.messages import Pose2D, RobotState, WorldTruth, encode
-from swarm.shapes import torus
-from swarm.world import World, WorldConfig, spawn_poses
+from swarm.protocol import bus
+from swarm.protocol.messages import Pose2D, RobotState, WorldTruth, encode
+from swarm.run.launcher import ProcessGroup, free_port
+from swarm.scenario.shapes import torus
+from swarm.sim.physics import World, WorldConfig, spawn_poses
 
 
 def per_step_costs(n: int, steps: int = 100) -> tuple[float, float, float]:

@@ -18,9 +18,12 @@ import numpy as np
 import viser
 import zenoh
 
-from swarm import bus
-from swarm.behaviors import Cage, ControllerParams, Mode
-from swarm.messages import (
+from swarm.control.cage import Cage
+from swarm.control.modes import Mode
+from swarm.control.params import ControllerParams
+from swarm.control.trajectory import path_points, reference
+from swarm.protocol import bus
+from swarm.protocol.messages import (
     LauncherCommand,
     RobotState,
     SupervisorControl,
@@ -31,8 +34,7 @@ from swarm.messages import (
     WorldTruth,
     encode,
 )
-from swarm.shapes import NAMED
-from swarm.trajectory import path_points, reference
+from swarm.scenario.shapes import NAMED
 
 log = logging.getLogger("dashboard")
 

@@ -13,8 +13,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from swarm import __version__, bus
+from swarm import __version__
 from swarm.log import configure
+from swarm.protocol import bus
 
 if TYPE_CHECKING:
     from swarm.hal.base import RobotHAL
@@ -25,7 +26,7 @@ log = logging.getLogger("swarm.cli")
 
 
 def _scenario(args: argparse.Namespace):  # -> Scenario
-    from swarm.scenario import Scenario, load_scenario
+    from swarm.scenario.config import Scenario, load_scenario
 
     overrides = {
         "object": getattr(args, "object", None),
@@ -59,7 +60,7 @@ def _common(p: argparse.ArgumentParser, scenario: bool = True) -> None:
 
 
 def _params(args: argparse.Namespace) -> int:
-    from swarm.behaviors import ControllerParams
+    from swarm.control.params import ControllerParams
 
     print(json.dumps(ControllerParams().as_dict(), indent=2))
     return 0
@@ -71,7 +72,7 @@ def _router(args: argparse.Namespace) -> int:
 
 
 def _world(args: argparse.Namespace) -> int:
-    from swarm.world_server import WorldServer, build_world
+    from swarm.sim.server import WorldServer, build_world
 
     configure("world", level=args.log_level)
     sc = _scenario(args)
@@ -108,15 +109,15 @@ def _world(args: argparse.Namespace) -> int:
             server.run(stop)
         finally:
             if args.latency_report:
-                from swarm.world_server import latency_report
+                from swarm.sim.server import latency_report
 
                 Path(args.latency_report).write_text(json.dumps(latency_report(server)))
     return 0
 
 
 def _tracker(args: argparse.Namespace) -> int:
-    from swarm.tracker import TrackerBridge
-    from swarm.world_server import world_info
+    from swarm.sim.server import world_info
+    from swarm.sim.tracker import TrackerBridge
 
     configure("tracker", level=args.log_level)
     sc = _scenario(args)
@@ -142,8 +143,8 @@ def _scarab_config(path: str | None) -> ScarabConfig:
 
 
 def _agent(args: argparse.Namespace) -> int:
-    from swarm.agent import Agent
-    from swarm.scenario import Scenario
+    from swarm.robot.agent import Agent
+    from swarm.scenario.config import Scenario
 
     key = args.key or uuid.uuid4().hex[:10]
     configure("agent", key, args.log_level)
@@ -167,7 +168,7 @@ def _agent(args: argparse.Namespace) -> int:
 
 
 def _supervisor(args: argparse.Namespace) -> int:
-    from swarm.supervisor import (
+    from swarm.supervisor.node import (
         Supervisor,
         build_task_parts,
         goal_correction_for,
@@ -216,8 +217,8 @@ def _dashboard(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from swarm.inprocess import run_inprocess
-    from swarm.supervisor import write_report, write_trace
+    from swarm.run.inprocess import run_inprocess
+    from swarm.supervisor.node import write_report, write_trace
 
     configure("run", level=args.log_level)
     sc = replace(_scenario(args), clock="lockstep")
@@ -241,15 +242,15 @@ def _value(text: str) -> object:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from swarm import experiments as ex
-    from swarm.results import write_outputs
+    from swarm.run import experiments as ex
+    from swarm.run.results import write_outputs
 
     configure("experiment", level=args.log_level)
     out = Path(args.out or Path("results") / args.which)
     objects = [o for o in args.objects.split(",") if o]
     from dataclasses import fields
 
-    from swarm.scenario import Scenario
+    from swarm.scenario.config import Scenario
 
     scenario_fields = {f.name for f in fields(Scenario)}
     overrides: dict[str, object] = {}  # controller parameters
@@ -324,15 +325,15 @@ def _experiment(args: argparse.Namespace) -> int:
         )
         out = Path(args.out or Path("results") / f"sweep-{parameter}")
     elif args.which == "sweeps":  # every sweep under --out at a glance
-        from swarm.behaviors import ControllerParams
-        from swarm.results import sweeps_summary
+        from swarm.control.params import ControllerParams
+        from swarm.run.results import sweeps_summary
 
         table = sweeps_summary(out, ControllerParams().as_dict())
         (out / "sweeps.md").write_text(table)
         print(table)
         return 0
     elif args.doc:  # report --doc FILE: FILE's results tables made again from their files
-        from swarm.results import doc_table_blocks, refresh_doc_tables
+        from swarm.run.results import doc_table_blocks, refresh_doc_tables
 
         doc = Path(args.doc)
         doc.write_text(refresh_doc_tables(doc.read_text(), Path.cwd()))
@@ -340,7 +341,7 @@ def _experiment(args: argparse.Namespace) -> int:
             print(f"{doc}: {kind} from {path}")
         return 0
     elif args.format:  # report --format csv|parquet: one row per trial
-        from swarm.results import write_trials
+        from swarm.run.results import write_trials
 
         rows = ex.load_results(out / "results.jsonl")
         path = write_trials(rows, out / f"trials.{args.format}", args.format)
@@ -374,7 +375,7 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _up(args: argparse.Namespace) -> int:
-    from swarm.launcher import launch, load_host_config
+    from swarm.run.launcher import launch, load_host_config
 
     configure("up", level=args.log_level)
     host = load_host_config(args.host_config) if args.host_config else {}

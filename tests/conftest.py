@@ -4,8 +4,8 @@ import uuid
 import pytest
 import zenoh
 
-from swarm import bus
-from swarm.launcher import free_port
+from swarm.protocol import bus
+from swarm.run.launcher import free_port
 from tests.procs import Procs
 from tests.swarm_run import SwarmRun
 

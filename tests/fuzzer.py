@@ -4,7 +4,7 @@ Seven kinds, each a message the system must refuse: malformed msgpack, the wrong
 NaN or ±inf in a float, a huge payload, an unknown field (on an otherwise valid message pushed far
 into the future, so accepting it would show), an out-of-range value, and a replay of a real
 message at least `replay_age` seconds old. Never a valid new message: forging those is what access
-control is for (`swarm/security.py`).
+control is for (`swarm/protocol/security.py`).
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from typing import Any
 import msgspec
 import zenoh
 
-from swarm import bus
-from swarm.messages import Pose2D, encode
+from swarm.protocol import bus
+from swarm.protocol.messages import Pose2D, encode
 
 KINDS = ("malformed", "wrong type", "nan", "huge", "unknown field", "out of range", "replay")
 

@@ -11,7 +11,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from swarm.behaviors import Cage, ControllerParams, control_velocity, saturate
+from swarm.control.cage import Cage
+from swarm.control.fields import control_velocity, saturate
+from swarm.control.params import ControllerParams
 
 
 def simulate(

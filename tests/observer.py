@@ -14,8 +14,8 @@ import time
 
 import msgspec
 
-from swarm import bus
-from swarm.messages import RobotState, TaskStatus, WorldTruth
+from swarm.protocol import bus
+from swarm.protocol.messages import RobotState, TaskStatus, WorldTruth
 
 
 def main() -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import subprocess
 
-from swarm.launcher import ProcessGroup
+from swarm.run.launcher import ProcessGroup
 
 
 class Procs(ProcessGroup):

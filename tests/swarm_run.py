@@ -12,8 +12,8 @@ from typing import Any
 import msgspec
 import zenoh
 
-from swarm import bus
-from swarm.messages import (
+from swarm.protocol import bus
+from swarm.protocol.messages import (
     RobotState,
     SupervisorControl,
     Task,

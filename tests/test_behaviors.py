@@ -7,9 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm import behaviors as b
-from swarm.behaviors import Cage, CagingController, ControllerParams, Mode, NeighbourStates
-from swarm.shapes import l_shape, torus
+from swarm import control as b
+from swarm.control.cage import Cage
+from swarm.control.controller import CagingController, NeighbourStates
+from swarm.control.modes import Mode
+from swarm.control.params import ControllerParams
+from swarm.scenario.shapes import l_shape, torus
 from tests.kinematic import simulate
 
 P = ControllerParams()
@@ -561,11 +564,17 @@ def test_element_radius_rule_selects_r_plus_l_or_r():
 # --- the fast paths give the same bits as the plain formulas (docs/PERFORMANCE.md) ------------
 
 
-def test_scalar_expit_is_scipys_bit_for_bit():
-    from scipy.special import expit
+def test_expit_is_the_logistic_function_bit_for_bit_and_saturates():
+    import math
+
+    from swarm.control.fields import expit, expit_scalar
 
     x = np.concatenate([np.random.default_rng(3).normal(0, s, 20_000) for s in (0.1, 3, 50, 800)])
-    assert np.array_equal(np.array([b._expit(v) for v in x.tolist()]), expit(x))
+    plain = [1.0 / (1.0 + (math.exp(-v) if -v < 709.78 else math.inf)) for v in x.tolist()]
+    assert [expit_scalar(v) for v in x.tolist()] == plain
+    assert np.array_equal(expit(x), np.array(plain))
+    assert expit(x.reshape(4, -1)).shape == (4, 20_000)
+    assert expit_scalar(-1e4) == 0.0 and expit_scalar(1e4) == 1.0
 
 
 @pytest.mark.parametrize("rule", ["centred", "origin"])
@@ -582,8 +591,8 @@ def test_hysteresis_by_index_equals_hysteresis_by_mask():
     rng = np.random.default_rng(5)
     dist = rng.uniform(0.2, 1.2, 40)
     was = rng.random(40) < 0.5
-    by_mask = b._quorum_members(dist, 0.6, P, was)
-    by_index = b._quorum_members(dist, 0.6, P, lambda k: bool(was[k]))
+    by_mask = b.quorum_members(dist, 0.6, P, was)
+    by_index = b.quorum_members(dist, 0.6, P, lambda k: bool(was[k]))
     gap = dist - 2 * P.element_radius
     assert np.array_equal(by_mask, by_index)
     assert np.array_equal(by_mask, gap < np.where(was, 0.6 + P.quorum_hysteresis, 0.6))

@@ -5,9 +5,9 @@ import json
 
 import pytest
 
-from swarm import bus
-from swarm.inprocess import robot_keys, run_inprocess
-from swarm.scenario import Scenario
+from swarm.protocol import bus
+from swarm.run.inprocess import robot_keys, run_inprocess
+from swarm.scenario.config import Scenario
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(200)]
 

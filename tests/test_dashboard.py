@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm.behaviors import Mode
+from swarm.control.modes import Mode
 from tests.conftest import free_port
 from tests.swarm_run import SwarmRun
 

@@ -12,8 +12,8 @@ import json
 
 import pytest
 
-from swarm.inprocess import run_inprocess
-from swarm.scenario import Scenario
+from swarm.run.inprocess import run_inprocess
+from swarm.scenario.config import Scenario
 
 PAPER_ROBOTS = {
     "endgame": "off",

@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from swarm import experiments as ex
-from swarm.results import sweeps_summary, table2_markdown, wilson
+from swarm.run import experiments as ex
+from swarm.run.results import sweeps_summary, table2_markdown, wilson
 
 
 def test_wilson_interval_matches_known_values():

@@ -2,9 +2,9 @@
 
 import pytest
 
-from swarm.bus import Freshness
-from swarm.launcher import StatusBoard
-from swarm.messages import TaskStatus, encode
+from swarm.protocol.bus import Freshness
+from swarm.protocol.messages import TaskStatus, encode
+from swarm.run.launcher import StatusBoard
 
 REAL, FORGER = "zid-real/3", "zid-forger/1"
 

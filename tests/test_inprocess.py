@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from swarm.inprocess import run_inprocess
-from swarm.scenario import Scenario
+from swarm.run.inprocess import run_inprocess
+from swarm.scenario.config import Scenario
 from tests.conftest import free_port
 
 COMPARED = (
@@ -93,7 +93,7 @@ def test_swarm_run_writes_report_and_trace(tmp_path):
 
 
 def test_laser_off_sends_no_scans():
-    from swarm.world_server import build_world, sensor_frames
+    from swarm.sim.server import build_world, sensor_frames
 
     world, spawn = build_world(Scenario(robots=2, laser=False))
     assert world.config.sensors.laser is False

@@ -6,9 +6,10 @@ import math
 import msgspec
 import pytest
 
-from swarm.behaviors import Cage, Mode
-from swarm.judge import Judge, nominal_reference
-from swarm.messages import Pose2D, RobotState, RobotTruth, Trajectory, WorldTruth
+from swarm.control.cage import Cage
+from swarm.control.modes import Mode
+from swarm.protocol.messages import Pose2D, RobotState, RobotTruth, Trajectory, WorldTruth
+from swarm.supervisor.judge import Judge, nominal_reference
 
 CAGE = Cage(d_min=0.6, d_max=0.6, eps=0.08, radius=0.58, n_min=5, n_max=12)
 
@@ -109,8 +110,8 @@ def test_time_to_goal_against_the_nominal_time():
 
 
 def test_every_regression_the_judge_counts_is_one_a_robot_gave_a_cause_for():
-    from swarm.inprocess import run_inprocess
-    from swarm.scenario import Scenario
+    from swarm.run.inprocess import run_inprocess
+    from swarm.scenario.config import Scenario
 
     # The cage of the paper's spacing and a slow orbit in TRANSPORT churns (docs/RESULTS.md).
     churning = {"spacing_gain": 0.0, "gain_orbit_transport": 0.05}

@@ -10,8 +10,8 @@ import msgspec
 import pytest
 import zenoh
 
-from swarm import bus
-from swarm.messages import LauncherCommand, SupervisorControl, WorldInfo, encode
+from swarm.protocol import bus
+from swarm.protocol.messages import LauncherCommand, SupervisorControl, WorldInfo, encode
 from tests.conftest import free_port
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(120)]
@@ -126,8 +126,8 @@ def test_deployment_examples_are_valid(tmp_path):
     from pathlib import Path
 
     from swarm.hal.ros_interface import ScarabConfig
-    from swarm.launcher import host_plan, load_host_config
-    from swarm.scenario import load_scenario
+    from swarm.run.launcher import host_plan, load_host_config
+    from swarm.scenario.config import load_scenario
 
     deploy = Path(__file__).resolve().parents[1] / "deploy"
     assert ScarabConfig.load(deploy / "robot.toml") == ScarabConfig()  # it documents the defaults
@@ -169,9 +169,9 @@ def test_deployment_examples_are_valid(tmp_path):
 def test_each_process_gets_its_own_credential(tmp_path):
     import argparse
 
-    from swarm import security
-    from swarm.launcher import host_plan, load_host_config
-    from swarm.scenario import Scenario
+    from swarm.protocol import security
+    from swarm.run.launcher import host_plan, load_host_config
+    from swarm.scenario.config import Scenario
 
     path = tmp_path / "host.toml"
     path.write_text(

@@ -1,4 +1,4 @@
-"""A robot's own reference (swarm/local_reference.py): its clock on the path and its end-game
+"""A robot's own reference (swarm/control/reference.py): its clock on the path and its end-game
 offset, each from its own view of the object."""
 
 import math
@@ -6,9 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from swarm.behaviors import Cage, ControllerParams
-from swarm.local_reference import LocalReference, governor_rate
-from swarm.messages import Trajectory
+from swarm.control.cage import Cage
+from swarm.control.params import ControllerParams
+from swarm.control.reference import LocalReference, governor_rate
+from swarm.protocol.messages import Trajectory
 
 OFF = ControllerParams(endgame="off", local_governor=False)  # the paper: c(t) as broadcast
 ON = ControllerParams(endgame="integral", local_governor=False)
@@ -141,8 +142,8 @@ def test_the_end_game_brings_the_l_home_without_the_supervisors_corrections():
     """Seven robots (the L's n_min), the supervisor's governor and goal correction off: with the
     paper's robots (end-game off) the L rests in the pocket its shape leaves, ≈ 0.19 m from the
     goal; with each robot's own end-game it is pushed home. Same seed, same start."""
-    from swarm.inprocess import run_inprocess
-    from swarm.scenario import Scenario
+    from swarm.run.inprocess import run_inprocess
+    from swarm.scenario.config import Scenario
 
     def run(endgame: str) -> dict:
         sc = Scenario(
@@ -169,7 +170,7 @@ def test_a_neighbour_beyond_the_workspace_never_stops_a_robot():
     """A robot 4.5 m from the centre senses one 5.6 m out, beyond R0 = 5 m, where β0 of eq 4 is
     negative: its field is taken at the disc's edge, the robot still moves, and the neighbour
     still counts."""
-    from swarm.behaviors import control_velocity
+    from swarm.control.fields import control_velocity
 
     p = ControllerParams()
     q_i = np.array([4.5, 0.0])
@@ -179,6 +180,6 @@ def test_a_neighbour_beyond_the_workspace_never_stops_a_robot():
     alone = control_velocity(q_i, np.zeros((0, 2)), np.zeros(2), 0.88, p.gain_approach, p)
     assert not np.allclose(u, alone)  # the neighbour counts
     with pytest.raises(ValueError, match="workspace"):
-        from swarm.behaviors import fields_at
+        from swarm.control.fields import fields_at
 
         fields_at(outside, np.zeros(2), 0.88, p)  # the field itself is undefined out there

@@ -10,13 +10,13 @@ import msgspec
 import pytest
 import zenoh
 
-from swarm import bus
-from swarm.behaviors import Mode
+from swarm.control.modes import Mode
 from swarm.hal import ros_interface as ri
-from swarm.inprocess import run_inprocess
-from swarm.messages import MotorCommand, SupervisorAck, encode
-from swarm.ros2 import deserialize
-from swarm.scenario import Scenario
+from swarm.protocol import bus
+from swarm.protocol.messages import MotorCommand, SupervisorAck, encode
+from swarm.protocol.ros2 import deserialize
+from swarm.run.inprocess import run_inprocess
+from swarm.scenario.config import Scenario
 from tests.conftest import free_port
 from tests.fuzzer import Fuzzer
 from tests.swarm_run import agent_keys

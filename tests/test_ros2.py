@@ -8,8 +8,8 @@ import pytest
 
 from swarm.hal import ros_interface as ri
 from swarm.hal.ros_interface import RobotTopics, ScarabConfig
-from swarm.messages import LaserScan, Odometry, Pose2D, Power
-from swarm.ros2 import (
+from swarm.protocol.messages import LaserScan, Odometry, Pose2D, Power
+from swarm.protocol.ros2 import (
     Attachment,
     Qos,
     Ros2Layout,

@@ -9,7 +9,7 @@ import time
 import pytest
 import zenoh
 
-from swarm import bus
+from swarm.protocol import bus
 from tests.swarm_run import toml
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(400)]
@@ -50,7 +50,7 @@ def test_scarab_agents_cage_and_transport_the_torus_as_in_a_lab(procs, router, r
         "tracker,supervisor,agents",
         "--hal",
         "scarab",
-        "--tracker-smoothing",  # for the simulated tracker's 2.5 cm noise (see tracker.py)
+        "--tracker-smoothing",  # the simulated tracker's 2.5 cm noise (swarm/sim/tracker.py)
         "2.0",
         "--runs-dir",
         str(tmp_path / "runs"),

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from swarm.scenario import Scenario, load_object, load_scenario
+from swarm.scenario.config import Scenario, load_object, load_scenario
 
 
 def test_scenario_file_with_a_polygon_object(tmp_path):
@@ -68,7 +68,7 @@ def test_scenario_defaults_are_the_papers_setup():
 
 
 def test_reference_governor_switch_reaches_the_supervisor():
-    from swarm.supervisor import DEFAULT_GOVERNOR, governor_for
+    from swarm.supervisor.node import DEFAULT_GOVERNOR, governor_for
 
     assert governor_for(Scenario(reference_governor=True)) == DEFAULT_GOVERNOR
     assert governor_for(Scenario()) is None  # the robots pace themselves (local_governor)

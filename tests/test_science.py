@@ -1,5 +1,5 @@
 """Pins of the science: eqs 10-14 computed by hand for a small configuration, and the readings
-([A3], the TRANSPORT gains) that must not change unnoticed (swarm/behaviors.py numbers the
+([A3], the TRANSPORT gains) that must not change unnoticed (swarm/control/ numbers the
 equations).
 
 The hand computation below is a separate transcription of the equations in plain floats, not a
@@ -12,9 +12,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from swarm import behaviors as b
-from swarm.behaviors import Cage, CagingController, ControllerParams, Mode, NeighbourStates
-from swarm.shapes import torus
+from swarm import control as b
+from swarm.control.cage import Cage
+from swarm.control.controller import CagingController, NeighbourStates
+from swarm.control.modes import Mode
+from swarm.control.params import ControllerParams
+from swarm.scenario.shapes import torus
 
 P = ControllerParams()
 R_CAGE = 0.58

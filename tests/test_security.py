@@ -1,8 +1,9 @@
 """TLS, authentication and access control, with certificates this test makes itself.
 
 A router on a TLS endpoint with a user/password dictionary and the role ACL of
-swarm/security.py; every process of a lockstep swarm has its own credential. Nobody without a
-credential gets in, and a robot's credential cannot forge the task or another robot's state.
+swarm/protocol/security.py; every process of a lockstep swarm has its own credential. Nobody
+without a credential gets in, and a robot's credential cannot forge the task or another
+robot's state.
 """
 
 import json
@@ -14,13 +15,13 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from swarm import bus, security
 from swarm.hal import ros_interface as ri
-from swarm.inprocess import run_inprocess
-from swarm.launcher import free_port
-from swarm.messages import ObjectSpec, RobotState, Task, Trajectory, encode
-from swarm.ros2 import deserialize, serialize, type_hash
-from swarm.scenario import Scenario
+from swarm.protocol import bus, security
+from swarm.protocol.messages import ObjectSpec, RobotState, Task, Trajectory, encode
+from swarm.protocol.ros2 import deserialize, serialize, type_hash
+from swarm.run.inprocess import run_inprocess
+from swarm.run.launcher import free_port
+from swarm.scenario.config import Scenario
 from tests.swarm_run import SwarmRun, agent_keys
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]

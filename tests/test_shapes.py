@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from swarm.shapes import l_shape, polygon, torus
+from swarm.scenario.shapes import l_shape, polygon, torus
 
 
 def test_torus_is_the_inner_tube():
@@ -87,9 +87,9 @@ def test_the_shapes_beyond_the_paper_span_convex_notched_and_large():
     100)."""
     import shapely
 
-    from swarm.experiments import team_top
-    from swarm.scenario import Scenario
-    from swarm.shapes import NAMED, beam, box, tee
+    from swarm.run.experiments import team_top
+    from swarm.scenario.config import Scenario
+    from swarm.scenario.shapes import NAMED, beam, box, tee
 
     assert {"torus", "L", "box", "tee", "beam"} <= set(NAMED)
     b = box()

@@ -5,11 +5,11 @@ import itertools
 import numpy as np
 import pytest
 
-from swarm import streams
-from swarm.messages import Pose2D
-from swarm.shapes import torus
-from swarm.streams import PURPOSES, Streams, spawn_key
-from swarm.world import World, WorldConfig
+from swarm.protocol.messages import Pose2D
+from swarm.scenario import streams
+from swarm.scenario.shapes import torus
+from swarm.scenario.streams import PURPOSES, Streams, spawn_key
+from swarm.sim.physics import World, WorldConfig
 
 KEYS = ["r000", "r001", "r005", "r007", "r010", "a", "ab", "r0"]
 

@@ -3,8 +3,11 @@
 import numpy as np
 import pytest
 
-from swarm.behaviors import Cage, ControllerParams, Mode
-from swarm.messages import (
+from swarm.control.cage import Cage
+from swarm.control.modes import Mode
+from swarm.control.params import ControllerParams
+from swarm.control.trajectory import reference
+from swarm.protocol.messages import (
     ObjectSpec,
     Pose2D,
     RobotState,
@@ -15,8 +18,7 @@ from swarm.messages import (
     Trajectory,
     WorldTruth,
 )
-from swarm.supervisor import GoalCorrection, SupervisorCore
-from swarm.trajectory import reference
+from swarm.supervisor.node import GoalCorrection, SupervisorCore
 
 DT = 0.05
 

@@ -10,10 +10,10 @@ import time
 
 import pytest
 
-from swarm.behaviors import Mode
-from swarm.inprocess import run_inprocess
-from swarm.messages import Trajectory
-from swarm.scenario import Scenario
+from swarm.control.modes import Mode
+from swarm.protocol.messages import Trajectory
+from swarm.run.inprocess import run_inprocess
+from swarm.scenario.config import Scenario
 from tests.swarm_run import agent_keys
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]

@@ -6,12 +6,12 @@ import time
 import msgspec
 import pytest
 
-from swarm import bus
 from swarm.hal import ros_interface as ri
 from swarm.hal.ros_interface import ScarabConfig
-from swarm.messages import Pose2D, WorldInfo, WorldTruth
-from swarm.ros2 import Node
-from swarm.tracker import TrackerBridge
+from swarm.protocol import bus
+from swarm.protocol.messages import Pose2D, WorldInfo, WorldTruth
+from swarm.protocol.ros2 import Node
+from swarm.sim.tracker import TrackerBridge
 
 pytestmark = pytest.mark.multiprocess
 

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 
-from swarm.messages import Trajectory
-from swarm.trajectory import reference
+from swarm.control.trajectory import reference
+from swarm.protocol.messages import Trajectory
 
 ANCHOR = {"origin": (1.0, -2.0), "t0": 0.0, "speed": 0.1}
 SHAPES = [

@@ -8,10 +8,10 @@ import msgspec
 import numpy as np
 import pytest
 
-from swarm import bus
 from swarm.hal.simulated import SimulatedHAL
-from swarm.messages import Pose2D, WorldCommand, WorldTruth, encode
-from swarm.world_server import DEPARTED_GRACE_S
+from swarm.protocol import bus
+from swarm.protocol.messages import Pose2D, WorldCommand, WorldTruth, encode
+from swarm.sim.server import DEPARTED_GRACE_S
 
 pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(90)]
 

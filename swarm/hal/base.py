@@ -12,7 +12,7 @@ import abc
 import math
 from dataclasses import dataclass
 
-from swarm.messages import SensorFrame
+from swarm.protocol.messages import SensorFrame
 
 
 @dataclass(frozen=True)

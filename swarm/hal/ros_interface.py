@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from swarm.hal.base import MotorLimits
-from swarm.messages import LaserScan, Odometry, Pose2D, Power
-from swarm.ros2 import Ros2Layout, message
+from swarm.protocol.messages import LaserScan, Odometry, Pose2D, Power
+from swarm.protocol.ros2 import Ros2Layout, message
 
 TWIST = "geometry_msgs/msg/Twist"
 ODOMETRY = "nav_msgs/msg/Odometry"

@@ -1,6 +1,6 @@
 """The simulated lab floor: pymunk physics of SCARAB robots and an object, plus their sensors.
 
-No I/O: `world_server.py` serves this over Zenoh, and tests or an in-process runner can drive it
+No I/O: `swarm/sim/server.py` serves this over Zenoh, and tests or an in-process runner can drive it
 directly. Top-down, no gravity. A robot is an 8 kg disc (the 0.30 m fender) pulled by a kinematic
 control body through force- and torque-capped joints, so it tracks (v, ω) like a differential
 drive and stalls against a load heavier than its ≈ 55 N of traction. The object slides on the
@@ -17,7 +17,7 @@ import numpy as np
 import pymunk
 from pymunk.autogeometry import convex_decomposition
 
-from swarm.messages import (
+from swarm.protocol.messages import (
     LaserScan,
     Odometry,
     Pose2D,
@@ -27,8 +27,8 @@ from swarm.messages import (
     TrackerView,
     WorldTruth,
 )
-from swarm.shapes import ObjectShape
-from swarm.streams import Streams
+from swarm.scenario.shapes import ObjectShape
+from swarm.scenario.streams import Streams
 
 G = 9.81
 URG_INCREMENT = 2 * math.pi / 1024  # 0.3515625°

@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from swarm import bus
 from swarm.hal import ros_interface as ri
 from swarm.hal.ros_interface import ScarabConfig
-from swarm.messages import (
+from swarm.protocol import bus
+from swarm.protocol.messages import (
     Pose2D,
     RobotTruth,
     TrackedPose,
@@ -38,8 +38,8 @@ from swarm.messages import (
     WorldTruth,
     encode,
 )
-from swarm.ros2 import SENSOR_QOS, Node, Subscription, resolve
-from swarm.world import robot_gaps
+from swarm.protocol.ros2 import SENSOR_QOS, Node, Subscription, resolve
+from swarm.sim.physics import robot_gaps
 
 log = logging.getLogger("swarm.tracker")
 

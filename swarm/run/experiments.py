@@ -3,7 +3,7 @@
 A batch is a list of `Trial`s, each a full `Scenario` run by the in-process runner (the real agent,
 world and supervisor code, in lockstep). Finished trials are appended to `results.jsonl` one run
 report per line as they complete, so an interrupted batch resumes where it stopped and loses
-nothing. Tables and figures are made from that file (`swarm/results.py`).
+nothing. Tables and figures are made from that file (`swarm/run/results.py`).
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from swarm.scenario import Scenario
-from swarm.shapes import PAPER_OBJECTS
+from swarm.scenario.config import Scenario
+from swarm.scenario.shapes import PAPER_OBJECTS
 
 N_TOP = 20  # the paper's largest team
 N_CAP = 100  # the largest team of the other objects
@@ -291,8 +291,8 @@ def sweep_trials(
 
 def run_trial(trial: Trial, traces: Path | None = None) -> dict[str, Any]:
     """Run one trial in this process; its run report plus the trial's id and labels."""
-    from swarm.inprocess import run_inprocess
-    from swarm.supervisor import run_report, write_trace
+    from swarm.run.inprocess import run_inprocess
+    from swarm.supervisor.node import run_report, write_trace
 
     sc = Scenario(**trial.scenario)
     results, trace = run_inprocess(sc, trace=trial.trace, scans=False)

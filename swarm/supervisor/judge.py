@@ -3,7 +3,7 @@
 Only the judge reads simulator truth. It measures what the run report says (tracking errors,
 overlaps, mode regressions, escapes from the cage, time to the goal) and gives the verdict
 (success, lost, timeout); the supervisor's own decisions read the tracker's view only
-(swarm/supervisor.py). docs/RESULTS.md defines every metric.
+(swarm/supervisor/node.py). docs/RESULTS.md defines every metric.
 """
 
 from __future__ import annotations
@@ -15,9 +15,10 @@ from typing import Any, Literal
 import msgspec
 import numpy as np
 
-from swarm.behaviors import REGRESSION_CAUSES, Cage, Mode
-from swarm.messages import RobotState, Trajectory, WorldTruth
-from swarm.trajectory import crosstrack_distance, final_point, path_length, reference
+from swarm.control.cage import Cage
+from swarm.control.modes import REGRESSION_CAUSES, Mode
+from swarm.control.trajectory import crosstrack_distance, final_point, path_length, reference
+from swarm.protocol.messages import RobotState, Trajectory, WorldTruth
 
 SUCCESS_HOLD_S = 2.0  # the object within eps + l of the goal for this long: success
 LOST_MARGIN = 0.5  # the object farther than 2 r_cage + this from the reference: lost, a failure

@@ -21,9 +21,9 @@ import msgspec
 import numpy as np
 import zenoh
 
-from swarm import bus
 from swarm.hal.ros_interface import ScarabConfig
-from swarm.messages import (
+from swarm.protocol import bus
+from swarm.protocol.messages import (
     MotorCommand,
     Pose2D,
     SensorFrame,
@@ -32,12 +32,12 @@ from swarm.messages import (
     WorldInfo,
     encode,
 )
-from swarm.scenario import EXPECT_RADIUS, START_GAP, Scenario
-from swarm.shapes import ObjectShape
-from swarm.world import SensorSpec, World, WorldConfig, spawn_poses
+from swarm.scenario.config import EXPECT_RADIUS, START_GAP, Scenario
+from swarm.scenario.shapes import ObjectShape
+from swarm.sim.physics import SensorSpec, World, WorldConfig, spawn_poses
 
 if TYPE_CHECKING:
-    from swarm.world_ros2 import Ros2Face
+    from swarm.sim.ros2_face import Ros2Face
 
 log = logging.getLogger("swarm.world")
 
@@ -113,10 +113,11 @@ class WorldServer:
         self.latency_warmup = 3.0  # s after the first frame before latencies count
         self.latency_min_robots = 0  # ... and only while this many robots are on the floor
         self._first_frame: float | None = None
-        # With a ROS 2 config the robots' sensors and motors are ROS 2 topics (world_ros2.py).
+        # With a ROS 2 config the robots' sensors and motors are ROS 2 topics
+        # (swarm/sim/ros2_face.py).
         self.ros2 = ros2
         # Off: the world plays the lab only (robots and motion capture, over ROS 2), and the
-        # tracker bridge (swarm/tracker.py) makes the truth from the tracker topics, as with
+        # tracker bridge (swarm/sim/tracker.py) makes the truth from the tracker topics, as with
         # real robots.
         self.publish_truth = publish_truth
         self.face: Ros2Face | None = None
@@ -342,7 +343,7 @@ class WorldServer:
 
     def run(self, stop: threading.Event) -> None:
         if self.ros2 is not None:
-            from swarm.world_ros2 import Ros2Face
+            from swarm.sim.ros2_face import Ros2Face
 
             self.face = Ros2Face(self.session, self.ros2, self._on_ros_cmd)
         subs = [

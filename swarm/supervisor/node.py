@@ -22,10 +22,11 @@ import msgspec
 import numpy as np
 import zenoh
 
-from swarm import bus
-from swarm.behaviors import Cage, Mode
-from swarm.judge import Judge, Metrics
-from swarm.messages import (
+from swarm.control.cage import Cage
+from swarm.control.modes import Mode
+from swarm.control.trajectory import final_point, reference
+from swarm.protocol import bus
+from swarm.protocol.messages import (
     ObjectSpec,
     RobotState,
     SupervisorAck,
@@ -37,8 +38,8 @@ from swarm.messages import (
     WorldTruth,
     encode,
 )
-from swarm.streams import Streams
-from swarm.trajectory import final_point, reference
+from swarm.scenario.streams import Streams
+from swarm.supervisor.judge import Judge, Metrics
 
 log = logging.getLogger("swarm.supervisor")
 

@@ -326,7 +326,7 @@ def _pyplot():
 
 def plot_success_vs_n(rows: list[Row], path: Path) -> None:
     """Success rate (with Wilson intervals) against team size, one curve per object."""
-    from swarm.experiments import team_sizes
+    from swarm.run.experiments import team_sizes
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -483,7 +483,7 @@ def write_outputs(
 
 def _from_file(table: Callable[[list[Row]], str]) -> Callable[[Path], str]:
     def make(path: Path) -> str:
-        from swarm.experiments import load_results
+        from swarm.run.experiments import load_results
 
         if not path.is_file():
             raise ValueError(f"no results file {path}")
@@ -493,7 +493,7 @@ def _from_file(table: Callable[[list[Row]], str]) -> Callable[[Path], str]:
 
 
 def _sweeps(folder: Path) -> str:
-    from swarm.behaviors import ControllerParams
+    from swarm.control.params import ControllerParams
 
     if not folder.is_dir():
         raise ValueError(f"no results folder {folder}")

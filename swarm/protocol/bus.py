@@ -24,7 +24,7 @@ from typing import Any, Generic, TypeVar
 import msgspec
 import zenoh
 
-from swarm import security
+from swarm.protocol import security
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 LEASE_MS = 1500
@@ -62,7 +62,7 @@ def _base_config(mode: str) -> dict[str, Any]:
 
 def _config(cfg: dict[str, Any]) -> zenoh.Config:
     """A Zenoh config, with TLS, authentication and access control when $SWARM_SECURITY names
-    a security file (swarm/security.py)."""
+    a security file (swarm/protocol/security.py)."""
     return zenoh.Config.from_json5(json.dumps(security.apply(cfg, security.load())))
 
 

@@ -19,8 +19,8 @@ import zenoh
 
 from swarm.hal import ros_interface as ri
 from swarm.hal.ros_interface import ScarabConfig
-from swarm.ros2 import COMMAND_QOS, SENSOR_QOS, Node, Publisher
-from swarm.world import World
+from swarm.protocol.ros2 import COMMAND_QOS, SENSOR_QOS, Node, Publisher
+from swarm.sim.physics import World
 
 log = logging.getLogger("swarm.world.ros2")
 

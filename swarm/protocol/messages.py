@@ -118,7 +118,7 @@ class RobotState(Message, frozen=True):
     i_plus: RobotKey | None = None
     i_minus: RobotKey | None = None
     # How often this robot has left TRANSPORT since its task began, by cause (REGRESSION_CAUSES
-    # in swarm/behaviors.py): counters, so a lost message loses nothing.
+    # in swarm/control/): counters, so a lost message loses nothing.
     regressions: dict[Literal["global_closure", "no_adjacent", "quorum"], Count] = {}
 
 
@@ -234,7 +234,7 @@ class TrackerView(Message, frozen=True):
 
 class WorldTruth(Message, frozen=True):
     """The floor's exact state, for the judge and displays, and the tracker's view of it for the
-    supervisor. With real robots (swarm/tracker.py) both come from motion capture."""
+    supervisor. With real robots (swarm/sim/tracker.py) both come from motion capture."""
 
     tick: Count
     stamp: Time

@@ -4,7 +4,7 @@ The loop is Fig. 3: sense (HAL frame, neighbours' published states, the broadcas
 (mode rules, quorum, closure, eq 14) → act (v, ω to the HAL) → tell (publish own state).
 
 `AgentCore` is that loop without I/O; `Agent` feeds it from Zenoh and a HAL, and the in-process
-runner (`swarm/inprocess.py`) feeds the very same core directly.
+runner (`swarm/run/inprocess.py`) feeds the very same core directly.
 """
 
 from __future__ import annotations
@@ -19,18 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 import zenoh
 
-from swarm import bus
-from swarm.behaviors import (
-    Cage,
-    CagingController,
-    ControllerParams,
-    Decision,
-    Mode,
-    NeighbourStates,
-)
+from swarm.control.cage import Cage
+from swarm.control.controller import CagingController, Decision, NeighbourStates
+from swarm.control.modes import Mode
+from swarm.control.params import ControllerParams
+from swarm.control.reference import LocalReference
 from swarm.hal.base import RobotHAL
-from swarm.local_reference import LocalReference
-from swarm.messages import RobotState, SensorFrame, Task, encode
+from swarm.protocol import bus
+from swarm.protocol.messages import RobotState, SensorFrame, Task, encode
 
 log = logging.getLogger("swarm.agent")
 

@@ -38,7 +38,7 @@ EVERY = [*PUBLISH, *LISTEN]
 
 ANSWER = ["declare_queryable", "reply"]
 
-# The ROS 2 side (swarm/ros2.py, rmw_zenoh layout, any domain): a robot's topics are
+# The ROS 2 side (swarm/protocol/ros2.py, rmw_zenoh layout, any domain): a robot's topics are
 # `<domain>/<key>/...` and its entities' liveliness tokens carry its namespace `%<key>` as the
 # seventh chunk. The world's ROS 2 face and the tracker publish the lab's side of them (default
 # topic names).

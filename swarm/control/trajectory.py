@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from swarm.messages import Trajectory
+from swarm.protocol.messages import Trajectory
 
 
 def path_points(traj: Trajectory) -> np.ndarray:

@@ -23,9 +23,9 @@ from typing import Any
 
 import zenoh
 
-from swarm import bus, security
-from swarm.messages import LauncherCommand, TaskStatus
-from swarm.scenario import Scenario
+from swarm.protocol import bus, security
+from swarm.protocol.messages import LauncherCommand, TaskStatus
+from swarm.scenario.config import Scenario
 
 log = logging.getLogger("swarm.launcher")
 
@@ -167,7 +167,7 @@ class HostPlan:
     ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
     tracker_smoothing: float = 0.0
     # Role (router, world, tracker, supervisor, dashboard, launcher, agents) → security file;
-    # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/security.py).
+    # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/protocol/security.py).
     security: dict[str, str] = field(default_factory=dict)
 
     def env(self, role: str, key: str = "") -> dict[str, str] | None:

@@ -27,9 +27,10 @@ import math
 
 import numpy as np
 
-from swarm.behaviors import Array, Cage, ControllerParams
-from swarm.messages import Trajectory
-from swarm.trajectory import final_point, path_done, reference, reference_at, reference_time
+from swarm.control.cage import Cage
+from swarm.control.params import Array, ControllerParams
+from swarm.control.trajectory import final_point, path_done, reference, reference_at, reference_time
+from swarm.protocol.messages import Trajectory
 
 
 def governor_rate(error: float, r_cage: float, params: ControllerParams) -> float:

@@ -18,12 +18,17 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from swarm.agent import AgentCore
 from swarm.hal.base import MotorLimits
-from swarm.messages import RobotState, Task
-from swarm.scenario import Scenario
-from swarm.supervisor import SupervisorCore, build_task_parts, goal_correction_for, governor_for
-from swarm.world_server import build_world, sensor_frames
+from swarm.protocol.messages import RobotState, Task
+from swarm.robot.agent import AgentCore
+from swarm.scenario.config import Scenario
+from swarm.sim.server import build_world, sensor_frames
+from swarm.supervisor.node import (
+    SupervisorCore,
+    build_task_parts,
+    goal_correction_for,
+    governor_for,
+)
 
 
 class _LocalSupervisor(SupervisorCore):

@@ -1,0 +1,245 @@
+"""Every tunable of the caging controller (docs/CONTROLLER.md has the defaults and the [A#]
+readings), and the checks its inputs share."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm.control.modes import Mode
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Every tunable of the controller, with docs/CONTROLLER.md's defaults and every [A#] switch.
+
+    Frozen and serialisable (`as_dict`) so a run report records exactly what ran.
+    """
+
+    # Robot (SCARAB): fender radius r, offset l of the regulated point P (Fig. 4).
+    robot_radius: float = 0.15
+    offset: float = 0.05
+    v_max: float = 0.3  # m/s, speed of the axle centre
+    w_max: float = 2.9  # rad/s
+    # Workspace disc radius R0 of the navigation function (eq 4).
+    workspace_radius: float = 5.0
+    # Gains K_N per mode (eq 14). The paper gives none; tuned by experiment.
+    gain_approach: float = 60.0
+    gain_surround: float = 10.0
+    gain_transport: float = 30.0
+    # Deviation (named): K_T scales the rotational term of eq 14 (the paper's is 1). With K_T = 1
+    # an isolated robot already orbits faster than v_max (2 r_cage f ≈ 0.31 m/s on the tube), so
+    # saturation leaves leaders no headroom to pull away and robots bunch instead of spreading.
+    gain_orbit: float = 0.35
+    # K_T in TRANSPORT alone (None: gain_orbit). A lower one (a deviation, ablated in docs/
+    # RESULTS.md) keeps robots from dragging a concave object round while the supervisor's goal
+    # correction pushes it home; with the robots' own end-game the common K_T keeps the ring
+    # spread, and the cage calm.
+    gain_orbit_transport: float | None = None
+    # Deviation (named): K_T in TRANSPORT once the robot's own reference rests at the goal (None:
+    # as in TRANSPORT). An evenly spread ring orbiting at full K_T drags a round object about
+    # inside it, so it never settles; holding needs no orbit.
+    gain_orbit_hold: float | None = 0.05
+    # Trap 3: the interaction length unit (metres) in which the pair terms measure distance.
+    length_unit: float = 0.4
+    # Trap 1: clamp of d^k - D^k at (D + delta)^k - D^k (metres).
+    contact_margin: float = 0.001
+    # Trap 5: neighbours farther than this (metres, P to P) are ignored by the control law.
+    sensing_radius: float = 2.5
+    # [A12] near-object test on d_obj = | |q - c| - r_cage |, with hysteresis.
+    d_near: float = 0.4
+    d_near_exit: float = 0.8
+    # Mode switches must hold this many consecutive ticks (tracker noise would make them chatter).
+    debounce_ticks: int = 3
+    # Leaving TRANSPORT (closure lost) must hold longer: a gap that opens for a moment while the
+    # cage moves should not drop the whole team back to SURROUND.
+    debounce_regress_ticks: int = 20
+    # [A8] quorum neighbours: "surface" gap |q_j - q_i| - (r_i + r_j) < D_min, or literal "centre"
+    # distance < D_min; a member stays until the test fails by `quorum_hysteresis` metres.
+    quorum_neighbour_test: Literal["surface", "centre"] = "surface"
+    quorum_hysteresis: float = 0.05
+    # [A1] beta0 = R0^2 - |q - c|^2 ("centred", default) or R0^2 - |q|^2 ("origin", literal).
+    beta0_rule: Literal["centred", "origin"] = "centred"
+    # [A3] pair terms evaluate the fields at the neighbour q_j (literal) or at q_i.
+    pair_field_at: Literal["neighbour", "self"] = "neighbour"
+    # [A7] n_min by eq 15 as written, or by the exact chord test.
+    n_min_rule: Literal["eq15", "chord"] = "eq15"
+    # [A10] i+/i-: "same_sign" (nearest the object on each side), "literal" (eqs 19-20 as
+    # printed), or "tangent" (most directly ahead / behind).
+    adjacent_rule: Literal["same_sign", "literal", "tangent"] = "same_sign"
+    # [A4] the element radius r_i of the pair terms (eqs 6-7), the contact guard and the quorum
+    # gap: "r+l" (every point of the robot lies within r + l of P), or "r" (the fender; P-to-P
+    # distance equals axle-to-axle distance for robots heading along the ring, and only with r
+    # does the ring hold the n_max = floor(π r_cage / r) robots of eq 16).
+    element_radius_rule: Literal["r+l", "r"] = "r+l"
+    # Cage radius: eq 3 with D_max/2 ("eq3"), or with the minimum enclosing radius when that is
+    # larger ("enclosing"; identical for the torus and the L).
+    cage_radius_rule: Literal["enclosing", "eq3"] = "enclosing"
+    # Deviation (off in fidelity runs): add the reference velocity c-dot in TRANSPORT.
+    feedforward: bool = False
+    # Deviation (named): even spacing on the ring. Eqs 12-13 let followers queue behind a
+    # leader, so a team near n_min leaves one wide gap and closure flickers. With a gain > 0 a
+    # caging robot whose adjacent agents i± are on the ring also moves along t_i by
+    # k_s r_cage (Δ⁺ − Δ⁻)/2, Δ± the angles about c to i+ ahead and i− behind (k_s, 1/s; 0:
+    # the paper).
+    spacing_gain: float = 0.5
+    # Deviations (named): the robot's own reference (swarm/control/reference.py). The paper's
+    # robots follow the broadcast c(t) as it is. `local_governor`: each robot's clock on the
+    # path runs at a rate that falls from 1 to 0 as the error between c and its view of the
+    # object grows from `local_governor_resume` to `local_governor_hold` r_cage. `endgame`
+    # "integral": once the path is done, each robot moves its centre by k ∫ (goal − its view of
+    # the object) dt, |offset| ≤ λ r_cage, resting within `endgame_deadband` (eps + l).
+    local_governor: bool = True
+    local_governor_resume: float = 0.4
+    local_governor_hold: float = 0.6
+    local_filter_s: float = 1.0  # time constant of the robot's low-pass of the object (s)
+    endgame: Literal["off", "integral"] = "integral"
+    endgame_gain: float = 0.1  # k (1/s)
+    endgame_limit: float = 0.5  # λ
+    endgame_deadband: float = 0.5
+    # Robustness measure (named, on by default, reported): keep u from closing on a neighbour
+    # nearer than r_i + r_j + contact_guard_distance. Eqs 12-13 alone let a robot squeezed between
+    # a leader and a follower push into the follower (+1/(d²-D²) outweighs -1/(d⁴-D⁴)).
+    # "stop": zero u; "project": the nearest u that closes on none of them (a safety filter).
+    contact_guard: bool = True
+    contact_guard_distance: float = 0.02
+    contact_guard_rule: Literal["stop", "project"] = "project"
+
+    def __post_init__(self) -> None:
+        positive = (
+            "robot_radius",
+            "offset",
+            "v_max",
+            "w_max",
+            "workspace_radius",
+            "gain_approach",
+            "gain_surround",
+            "gain_transport",
+            "gain_orbit",
+            "length_unit",
+            "contact_margin",
+            "sensing_radius",
+            "d_near",
+            "contact_guard_distance",
+            "endgame_gain",
+            "endgame_limit",
+            "local_filter_s",
+            "local_governor_resume",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(
+                    f"ControllerParams.{name} must be a finite number > 0, got {value}"
+                )
+        if not self.d_near_exit >= self.d_near:
+            raise ValueError(
+                f"ControllerParams.d_near_exit must be >= d_near ({self.d_near}), "
+                f"got {self.d_near_exit}"
+            )
+        if not (math.isfinite(self.quorum_hysteresis) and self.quorum_hysteresis >= 0):
+            raise ValueError(
+                f"ControllerParams.quorum_hysteresis must be >= 0, got {self.quorum_hysteresis}"
+            )
+        for name in ("gain_orbit_transport", "gain_orbit_hold"):
+            value = getattr(self, name)
+            if value is not None and not (
+                isinstance(value, int | float) and math.isfinite(value) and value >= 0
+            ):
+                raise ValueError(
+                    f"ControllerParams.{name} must be None or a finite number >= 0, got {value}"
+                )
+        if not (math.isfinite(self.spacing_gain) and self.spacing_gain >= 0):
+            raise ValueError(
+                "ControllerParams.spacing_gain must be a finite number >= 0, "
+                f"got {self.spacing_gain}"
+            )
+        if not self.local_governor_hold > self.local_governor_resume:
+            raise ValueError(
+                "ControllerParams.local_governor_hold must be > local_governor_resume "
+                f"({self.local_governor_resume}), got {self.local_governor_hold}"
+            )
+        if not (math.isfinite(self.endgame_deadband) and 0 <= self.endgame_deadband < 1):
+            raise ValueError(
+                "ControllerParams.endgame_deadband must be in [0, 1) (a fraction of eps + l), "
+                f"got {self.endgame_deadband}"
+            )
+        for name in ("debounce_ticks", "debounce_regress_ticks"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"ControllerParams.{name} must be an int >= 1, got {value}")
+        choices = {
+            "quorum_neighbour_test": ("surface", "centre"),
+            "beta0_rule": ("centred", "origin"),
+            "pair_field_at": ("neighbour", "self"),
+            "n_min_rule": ("eq15", "chord"),
+            "adjacent_rule": ("same_sign", "literal", "tangent"),
+            "cage_radius_rule": ("enclosing", "eq3"),
+            "element_radius_rule": ("r+l", "r"),
+            "contact_guard_rule": ("stop", "project"),
+            "endgame": ("off", "integral"),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(
+                    f"ControllerParams.{name} must be one of {allowed}, got {getattr(self, name)!r}"
+                )
+
+    @property
+    def element_radius(self) -> float:
+        """[A4] r_i: r + l (every point of the robot lies within r + l of P) or r."""
+        return self.robot_radius + (self.offset if self.element_radius_rule == "r+l" else 0.0)
+
+    def gain(self, mode: Mode) -> float:
+        """K_N for a mode (eq 14; §III-B, III-C)."""
+        return {
+            Mode.APPROACH: self.gain_approach,
+            Mode.SURROUND: self.gain_surround,
+            Mode.TRANSPORT: self.gain_transport,
+        }[mode]
+
+    def orbit_gain(self, mode: Mode, holding: bool = False) -> float:
+        """K_T for a mode (the rotational term of eq 14; a deviation, see gain_orbit), and in
+        TRANSPORT for a reference at rest at the goal (`holding`)."""
+        if mode == Mode.TRANSPORT and holding and self.gain_orbit_hold is not None:
+            return self.gain_orbit_hold
+        if mode == Mode.TRANSPORT and self.gain_orbit_transport is not None:
+            return self.gain_orbit_transport
+        return self.gain_orbit
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, object]) -> ControllerParams:
+        """Build from a mapping, rejecting unknown names with a clear error."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ValueError(f"ControllerParams: unknown parameter(s) {sorted(unknown)}")
+        return cls(**values)  # type: ignore[arg-type]
+
+
+def finite_point(x: Array, name: str) -> Array:
+    arr = np.asarray(x, dtype=float)
+    if arr.shape != (2,) or not (math.isfinite(arr[0]) and math.isfinite(arr[1])):
+        raise ValueError(f"{name} must be a finite 2-vector, got {x!r}")
+    return arr
+
+
+def require_positive(**values: float) -> None:
+    for name, value in values.items():
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value}")
+
+
+def require_nonnegative(**values: float) -> None:
+    for name, value in values.items():
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value}")
