@@ -19,7 +19,8 @@ import zenoh
 
 from swarm.protocol import bus
 from swarm.protocol.messages import Pose2D, RobotState, RobotTruth, WorldTruth, encode
-from swarm.run.launcher import ProcessGroup, dashboard_args, free_port
+from swarm.run.launcher import dashboard_args
+from swarm.run.processes import ProcessGroup, free_port
 
 
 def cpu_seconds(pid: int) -> float:

@@ -26,7 +26,7 @@ import numpy as np
 import zenoh
 
 from swarm.protocol import bus
-from swarm.run.launcher import ProcessGroup, free_port
+from swarm.run.processes import ProcessGroup, free_port
 
 PAYLOAD = 80
 

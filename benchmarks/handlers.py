@@ -27,7 +27,7 @@ import zenoh
 
 from swarm.protocol import bus
 from swarm.protocol.messages import RobotState
-from swarm.run.launcher import free_port
+from swarm.run.processes import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 _PUBLISHER = """

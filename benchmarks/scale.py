@@ -35,7 +35,7 @@ from benchmarks.floor import cpu_cores, rss_mb
 from swarm.protocol import bus
 from swarm.protocol.messages import WorldTruth
 from swarm.run.inprocess import run_inprocess
-from swarm.run.launcher import ProcessGroup, free_port
+from swarm.run.processes import ProcessGroup, free_port
 from swarm.scenario.config import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -25,7 +25,7 @@ from benchmarks.floor import cpu_cores, rss_mb
 from benchmarks.floor import measure as floor
 from benchmarks.world import lockstep_rate, per_step_costs, start_responders, tick_rate
 from swarm.run.inprocess import run_inprocess
-from swarm.run.launcher import ProcessGroup, free_port
+from swarm.run.processes import ProcessGroup, free_port
 from swarm.scenario.config import Scenario
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -25,7 +25,7 @@ import zenoh
 
 from swarm.protocol import bus
 from swarm.protocol.messages import Pose2D, RobotState, WorldTruth, encode
-from swarm.run.launcher import ProcessGroup, free_port
+from swarm.run.processes import ProcessGroup, free_port
 from swarm.scenario.shapes import torus
 from swarm.sim.physics import World, WorldConfig, spawn_poses
 

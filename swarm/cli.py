@@ -19,7 +19,7 @@ from swarm.protocol import bus
 
 if TYPE_CHECKING:
     from swarm.hal.base import RobotHAL
-    from swarm.hal.ros_interface import ScarabConfig
+    from swarm.protocol.scarab_ros2 import ScarabConfig
 
 Handler = Callable[[argparse.Namespace], int]
 log = logging.getLogger("swarm.cli")
@@ -137,7 +137,7 @@ def _tracker(args: argparse.Namespace) -> int:
 
 def _scarab_config(path: str | None) -> ScarabConfig:
     """The robot-side ROS 2 configuration: a TOML file, or the defaults with an empty path."""
-    from swarm.hal.ros_interface import ScarabConfig
+    from swarm.protocol.scarab_ros2 import ScarabConfig
 
     return ScarabConfig.load(path) if path else ScarabConfig()
 
@@ -168,39 +168,26 @@ def _agent(args: argparse.Namespace) -> int:
 
 
 def _supervisor(args: argparse.Namespace) -> int:
-    from swarm.supervisor.node import (
-        Supervisor,
-        build_task_parts,
-        goal_correction_for,
-        governor_for,
-        write_report,
-        write_trace,
-    )
+    from swarm.supervisor.node import Supervisor
+    from swarm.supervisor.report import write_report, write_trace
+    from swarm.supervisor.setup import supervisor_setup
 
     configure("supervisor", level=args.log_level)
     sc = _scenario(args)
-    obj, traj, cage = build_task_parts(sc)
     with bus.role_session(args.connect, "supervisor") as (session, stop):
         sup = Supervisor(
             session,
             bus.Keys(args.run),
-            obj,
-            traj,
-            cage,
-            offset=sc.params().offset,
-            duration=sc.duration,
-            global_closure=sc.global_closure,
+            **supervisor_setup(sc),
             autostart=not args.wait_start,
-            governor=governor_for(sc),
             trace=bool(args.trace),
-            goal_correction=goal_correction_for(sc),
         )
 
         def report() -> None:
             if args.report:
                 write_report(Path(args.report), sc, sup.results())
-            if args.trace and sup.trace is not None:
-                write_trace(Path(args.trace), sup.trace)
+            if args.trace and sup.core.trace is not None:
+                write_trace(Path(args.trace), sup.core.trace)
 
         sup.run(stop, linger=1.0 if args.exit_when_done else float("inf"), on_done=report)
         report()
@@ -218,7 +205,7 @@ def _dashboard(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from swarm.run.inprocess import run_inprocess
-    from swarm.supervisor.node import write_report, write_trace
+    from swarm.supervisor.report import write_report, write_trace
 
     configure("run", level=args.log_level)
     sc = replace(_scenario(args), clock="lockstep")

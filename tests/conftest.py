@@ -5,7 +5,7 @@ import pytest
 import zenoh
 
 from swarm.protocol import bus
-from swarm.run.launcher import free_port
+from swarm.run.processes import free_port
 from tests.procs import Procs
 from tests.swarm_run import SwarmRun
 

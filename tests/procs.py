@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import subprocess
 
-from swarm.run.launcher import ProcessGroup
+from swarm.run.processes import ProcessGroup
 
 
 class Procs(ProcessGroup):

@@ -125,7 +125,7 @@ def test_deployment_examples_are_valid(tmp_path):
     import argparse
     from pathlib import Path
 
-    from swarm.hal.ros_interface import ScarabConfig
+    from swarm.protocol.scarab_ros2 import ScarabConfig
     from swarm.run.launcher import host_plan, load_host_config
     from swarm.scenario.config import load_scenario
 

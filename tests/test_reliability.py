@@ -11,8 +11,8 @@ import pytest
 import zenoh
 
 from swarm.control.modes import Mode
-from swarm.hal import ros_interface as ri
 from swarm.protocol import bus
+from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import MotorCommand, SupervisorAck, encode
 from swarm.protocol.ros2 import deserialize
 from swarm.run.inprocess import run_inprocess

@@ -6,8 +6,7 @@ import struct
 import numpy as np
 import pytest
 
-from swarm.hal import ros_interface as ri
-from swarm.hal.ros_interface import RobotTopics, ScarabConfig
+from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import LaserScan, Odometry, Pose2D, Power
 from swarm.protocol.ros2 import (
     Attachment,
@@ -21,6 +20,7 @@ from swarm.protocol.ros2 import (
     serialize,
     type_hash,
 )
+from swarm.protocol.scarab_ros2 import RobotTopics, ScarabConfig
 
 CDR_LE = b"\x00\x01\x00\x00"
 

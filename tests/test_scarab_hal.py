@@ -7,12 +7,12 @@ import time
 
 import pytest
 
-from swarm.hal import ros_interface as ri
-from swarm.hal.ros_interface import ScarabConfig
 from swarm.hal.scarab import ScarabHAL
 from swarm.protocol import bus
+from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import Odometry, Pose2D, Power
 from swarm.protocol.ros2 import Attachment, Node, Ros2Layout, deserialize, type_hash
+from swarm.protocol.scarab_ros2 import ScarabConfig
 
 pytestmark = pytest.mark.multiprocess
 

@@ -68,7 +68,8 @@ def test_scenario_defaults_are_the_papers_setup():
 
 
 def test_reference_governor_switch_reaches_the_supervisor():
-    from swarm.supervisor.node import DEFAULT_GOVERNOR, governor_for
+    from swarm.supervisor.corrections import DEFAULT_GOVERNOR
+    from swarm.supervisor.setup import governor_for
 
     assert governor_for(Scenario(reference_governor=True)) == DEFAULT_GOVERNOR
     assert governor_for(Scenario()) is None  # the robots pace themselves (local_governor)

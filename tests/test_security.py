@@ -15,12 +15,12 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from swarm.hal import ros_interface as ri
 from swarm.protocol import bus, security
+from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import ObjectSpec, RobotState, Task, Trajectory, encode
 from swarm.protocol.ros2 import deserialize, serialize, type_hash
 from swarm.run.inprocess import run_inprocess
-from swarm.run.launcher import free_port
+from swarm.run.processes import free_port
 from swarm.scenario.config import Scenario
 from tests.swarm_run import SwarmRun, agent_keys
 

@@ -18,7 +18,8 @@ from swarm.protocol.messages import (
     Trajectory,
     WorldTruth,
 )
-from swarm.supervisor.node import GoalCorrection, SupervisorCore
+from swarm.supervisor.core import SupervisorCore
+from swarm.supervisor.corrections import GoalCorrection
 
 DT = 0.05
 

@@ -6,11 +6,11 @@ import time
 import msgspec
 import pytest
 
-from swarm.hal import ros_interface as ri
-from swarm.hal.ros_interface import ScarabConfig
 from swarm.protocol import bus
+from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import Pose2D, WorldInfo, WorldTruth
 from swarm.protocol.ros2 import Node
+from swarm.protocol.scarab_ros2 import ScarabConfig
 from swarm.sim.tracker import TrackerBridge
 
 pytestmark = pytest.mark.multiprocess

@@ -23,12 +23,12 @@ from typing import Any
 
 import zenoh
 
-from swarm.hal import ros_interface as ri
 from swarm.hal.base import RobotHAL
-from swarm.hal.ros_interface import ScarabConfig
 from swarm.protocol import bus
+from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import LaserScan, Odometry, Pose2D, Power, SensorFrame
 from swarm.protocol.ros2 import COMMAND_QOS, SENSOR_QOS, Node, Subscription
+from swarm.protocol.scarab_ros2 import ScarabConfig
 
 log = logging.getLogger("swarm.hal.scarab")
 

@@ -81,8 +81,4 @@ class SimulatedHAL(RobotHAL):
             self.stop()
         except Exception as exc:
             log.warning("could not send the final stop: %s", exc)
-        for entity in (self._sub, self._token, self._cmd):
-            try:
-                entity.undeclare()
-            except Exception as exc:
-                log.debug("undeclare failed: %s", exc)
+        bus.undeclare_all(self._sub, self._token, self._cmd)

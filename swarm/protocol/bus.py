@@ -147,13 +147,33 @@ def install_stop_handlers(stop: threading.Event) -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def close_quietly(session: zenoh.Session, *entities: Any) -> None:
-    """Undeclare entities, then close the session; a close that times out under load is logged."""
+def robot_key(index: int) -> str:
+    """The key segment of the `index`-th robot a launcher starts (r000, r001, ...): launchers and
+    the in-process runner name robots this way so that one seed gives one run either way (a
+    robot's tracker noise is drawn from a stream keyed by its name)."""
+    return f"r{index:03d}"
+
+
+def congestion(lockstep: bool) -> zenoh.CongestionControl:
+    """The congestion rule of every stream that a tick depends on (states, tasks, frames,
+    commands): lockstep needs every message (BLOCK); in realtime the newest wins, and BLOCK
+    would let one unreachable host stall its router for everyone (DROP)."""
+    return zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
+
+
+def undeclare_all(*entities: Any) -> None:
+    """Undeclare publishers, subscribers, queryables and tokens; one already gone with its
+    session (or its router) is logged at debug level and the rest still go."""
     for entity in entities:
         try:
             entity.undeclare()
-        except Exception as exc:  # already gone with its session, or the router vanished
+        except Exception as exc:
             log.debug("undeclare failed: %s", exc)
+
+
+def close_quietly(session: zenoh.Session, *entities: Any) -> None:
+    """Undeclare entities, then close the session; a close that times out under load is logged."""
+    undeclare_all(*entities)
     try:
         session.close()
     except Exception as exc:

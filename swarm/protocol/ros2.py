@@ -33,6 +33,8 @@ import zenoh
 import zenoh.ext
 from rosbags.typesys import Stores, get_typestore
 
+from swarm.protocol import bus
+
 log = logging.getLogger("swarm.ros2")
 
 ADMIN_SPACE = "@ros2_lv"
@@ -256,7 +258,7 @@ class Publisher:
     def close(self) -> None:
         for entity in (self._pub, self._token):
             if entity is not None:
-                _undeclare(entity)
+                bus.undeclare_all(entity)
 
 
 class Subscription:
@@ -323,7 +325,7 @@ class Subscription:
     def close(self) -> None:
         for entity in (self._sub, self._token):
             if entity is not None:
-                _undeclare(entity)
+                bus.undeclare_all(entity)
 
 
 class Node:
@@ -393,12 +395,5 @@ class Node:
             entity.close()
         self._entities.clear()
         if self._token is not None:
-            _undeclare(self._token)
+            bus.undeclare_all(self._token)
             self._token = None
-
-
-def _undeclare(entity: Any) -> None:
-    try:
-        entity.undeclare()
-    except Exception as exc:  # already gone with its session
-        log.debug("undeclare failed: %s", exc)

@@ -237,12 +237,6 @@ class AgentCore:
         )
 
 
-def _congestion(lockstep: bool) -> zenoh.CongestionControl:
-    """States: lockstep needs every one (BLOCK); in realtime the newest wins, and BLOCK would let
-    one unreachable host stall its router for everyone (DROP)."""
-    return zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
-
-
 class Agent:
     """The agent process: `AgentCore` fed from the bus and the HAL."""
 
@@ -403,7 +397,7 @@ class Agent:
         self.session.put(
             self.keys.state_in_cell(self.key, cell),
             encode(state),
-            congestion_control=_congestion(lockstep),
+            congestion_control=bus.congestion(lockstep),
             express=True,
             # The own-key publisher names this robot's states on every key they go out on.
             source_info=bus.named(self._publisher(lockstep), state.seq),
@@ -413,7 +407,7 @@ class Agent:
         """The state publisher, declared at the first frame (which tells the clock)."""
         if self._state_pub is None:
             self._state_pub = self.session.declare_publisher(
-                self.keys.state(self.key), congestion_control=_congestion(lockstep), express=True
+                self.keys.state(self.key), congestion_control=bus.congestion(lockstep), express=True
             )
         return self._state_pub
 
@@ -446,8 +440,4 @@ class Agent:
         log.info("%s", self.cost.summary())
         self.hal.close()
         extra = [e for e in (self._state_pub, self._all_states) if e is not None]
-        for entity in [*self._entities, *extra, *self._cell_subs]:
-            try:
-                entity.undeclare()
-            except Exception as exc:
-                log.debug("undeclare failed: %s", exc)
+        bus.undeclare_all(*self._entities, *extra, *self._cell_subs)

@@ -292,7 +292,7 @@ def sweep_trials(
 def run_trial(trial: Trial, traces: Path | None = None) -> dict[str, Any]:
     """Run one trial in this process; its run report plus the trial's id and labels."""
     from swarm.run.inprocess import run_inprocess
-    from swarm.supervisor.node import run_report, write_trace
+    from swarm.supervisor.report import run_report, write_trace
 
     sc = Scenario(**trial.scenario)
     results, trace = run_inprocess(sc, trace=trial.trace, scans=False)

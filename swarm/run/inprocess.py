@@ -19,33 +19,18 @@ from dataclasses import replace
 from typing import Any
 
 from swarm.hal.base import MotorLimits
+from swarm.protocol import bus
 from swarm.protocol.messages import RobotState, Task
 from swarm.robot.agent import AgentCore
 from swarm.scenario.config import Scenario
 from swarm.sim.server import build_world, sensor_frames
-from swarm.supervisor.node import (
-    SupervisorCore,
-    build_task_parts,
-    goal_correction_for,
-    governor_for,
-)
-
-
-class _LocalSupervisor(SupervisorCore):
-    """A supervisor whose broadcasts reach the robots by a direct call."""
-
-    def __init__(self, robots: dict[str, AgentCore], **kwargs: Any) -> None:
-        super().__init__(**kwargs)
-        self.robots = robots
-
-    def _announce(self, task: Task) -> None:
-        for core in self.robots.values():
-            core.accept_task(task)
+from swarm.supervisor.core import SupervisorCore
+from swarm.supervisor.setup import supervisor_setup
 
 
 def robot_keys(count: int) -> list[str]:
     """The bus keys `swarm up` gives its robots (r000, r001, ...)."""
-    return [f"r{i:03d}" for i in range(count)]
+    return [bus.robot_key(i) for i in range(count)]
 
 
 def run_inprocess(
@@ -71,19 +56,12 @@ def run_inprocess(
     if len(names) != sc.robots or len(set(names)) != len(names):
         raise ValueError(f"need {sc.robots} distinct robot keys, got {names}")
     robots = {key: AgentCore(key, params) for key in names}
-    obj, traj, cage = build_task_parts(sc)
-    sup = _LocalSupervisor(
-        robots,
-        obj=obj,
-        trajectory=traj,
-        cage=cage,
-        offset=params.offset,
-        duration=sc.duration,
-        global_closure=sc.global_closure,
-        governor=governor_for(sc),
-        trace=trace,
-        goal_correction=goal_correction_for(sc),
-    )
+
+    def announce(task: Task) -> None:  # the broadcast reaches every robot by a direct call
+        for core in robots.values():
+            core.accept_task(task)
+
+    sup = SupervisorCore(**supervisor_setup(sc), trace=trace, announce=announce)
     sup.start()
     for key, pose in zip(sorted(robots), spawn, strict=True):
         world.add_robot(key, pose)

@@ -10,10 +10,6 @@ import argparse
 import json
 import logging
 import os
-import signal
-import socket
-import subprocess
-import sys
 import threading
 import time
 import tomllib
@@ -25,6 +21,7 @@ import zenoh
 
 from swarm.protocol import bus, security
 from swarm.protocol.messages import LauncherCommand, TaskStatus
+from swarm.run.processes import ProcessGroup, free_port
 from swarm.scenario.config import Scenario
 
 log = logging.getLogger("swarm.launcher")
@@ -57,71 +54,6 @@ class StatusBoard:
             return False
         self.latest = msg
         return True
-
-
-def free_port() -> int:
-    """A free TCP port below Linux's ephemeral range (32768-60999), so no client socket takes it
-    between this check and the listener's bind."""
-    for port in range(17000 + os.getpid() % 5000, 32000):
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free port")
-
-
-class ProcessGroup:
-    """Processes started here, stopped here by PID: SIGTERM, then SIGKILL after a grace period.
-
-    `procs` maps a name to its newest process; a name started again (a restart) keeps the older
-    process on the books too, so `stop` never leaves one behind.
-    """
-
-    def __init__(self, folder: Path) -> None:
-        self.folder = folder
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self.started: list[tuple[str, subprocess.Popen[bytes]]] = []
-
-    def start(
-        self,
-        name: str,
-        argv: list[str],
-        module: str = "swarm",
-        env: dict[str, str] | None = None,
-    ) -> subprocess.Popen[bytes]:
-        """Run `python -m MODULE ARGV` (with `env` over this process's environment), its output
-        appended to FOLDER/NAME.log."""
-        out = open(self.folder / f"{name}.log", "ab")
-        proc = subprocess.Popen(
-            [sys.executable, "-m", module, *argv],
-            stdout=out,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env={**os.environ, **env} if env else None,
-        )
-        out.close()
-        self.procs[name] = proc
-        self.started.append((name, proc))
-        return proc
-
-    def log(self, name: str) -> str:
-        return (self.folder / f"{name}.log").read_text(errors="replace")
-
-    def stop(self, names: list[str] | None = None, grace: float = 5.0) -> None:
-        targets = [(n, p) for n, p in self.started if names is None or n in names]
-        for _, p in reversed(targets):
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + grace
-        for name, p in targets:
-            try:
-                p.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                log.warning("%s (pid %d) ignored SIGTERM; killing", name, p.pid)
-                p.kill()
-                p.wait()
 
 
 def role_args(run: str, endpoint: str, sc_path: Path) -> list[str]:
@@ -223,7 +155,7 @@ def host_plan(args: argparse.Namespace, sc: Scenario, host: dict[str, Any]) -> H
     if "router" in roles and not listen:
         listen = [f"tcp/127.0.0.1:{args.port or free_port()}"]
     connect = pick("connect", listen[0] if "router" in roles else bus.DEFAULT_ENDPOINT)
-    keys = pick("robot_keys", [f"r{i:03d}" for i in range(sc.robots)])
+    keys = pick("robot_keys", [bus.robot_key(i) for i in range(sc.robots)])
     if isinstance(keys, str):
         keys = [k.strip() for k in keys.split(",") if k.strip()]
     hal = pick("hal", "simulated")
@@ -322,7 +254,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
 
         def add_agent(key: str | None = None) -> None:
             name = f"agent-{len(agents):03d}"
-            key = key or f"r{len(agents):03d}"
+            key = key or bus.robot_key(len(agents))
             group.start(
                 name, ["agent", *common, "--key", key, *agent_extra], env=plan.env("agents", key)
             )

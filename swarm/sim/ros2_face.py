@@ -1,11 +1,11 @@
 """The world server's ROS 2 face: each simulated robot as the SCARAB's ROS 2 topics.
 
-With `swarm world --ros2`, a robot on the floor is one ROS namespace (its key) with the topics of
-`swarm/hal/ros_interface.py`: the world publishes `odom`, `scan`, `battery_state` and the tracker's
-`pose` of each robot and of the object, and listens to each robot's `cmd_vel`. So the SCARAB HAL
-runs against the physics exactly as against a robot, and ROS 2 tools on a machine that has them
-(`RMW_IMPLEMENTATION=rmw_zenoh_cpp`, connected to our router) can watch the simulation. Time stamps
-are the simulation's clock (as with `use_sim_time`).
+With `swarm world --ros2`, a robot on the floor is one ROS namespace (its key) with the topics
+of `swarm/protocol/scarab_ros2.py`: the world publishes `odom`, `scan`, `battery_state` and the
+tracker's `pose` of each robot and of the object, and listens to each robot's `cmd_vel`. So the
+SCARAB HAL runs against the physics exactly as against a robot, and ROS 2 tools on a machine that
+has them (`RMW_IMPLEMENTATION=rmw_zenoh_cpp`, connected to our router) can watch the simulation.
+Time stamps are the simulation's clock (as with `use_sim_time`).
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import Any
 
 import zenoh
 
-from swarm.hal import ros_interface as ri
-from swarm.hal.ros_interface import ScarabConfig
+from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.ros2 import COMMAND_QOS, SENSOR_QOS, Node, Publisher
+from swarm.protocol.scarab_ros2 import ScarabConfig
 from swarm.sim.physics import World
 
 log = logging.getLogger("swarm.world.ros2")

@@ -21,7 +21,6 @@ import msgspec
 import numpy as np
 import zenoh
 
-from swarm.hal.ros_interface import ScarabConfig
 from swarm.protocol import bus
 from swarm.protocol.messages import (
     MotorCommand,
@@ -32,6 +31,7 @@ from swarm.protocol.messages import (
     WorldInfo,
     encode,
 )
+from swarm.protocol.scarab_ros2 import ScarabConfig
 from swarm.scenario.config import EXPECT_RADIUS, START_GAP, Scenario
 from swarm.scenario.shapes import ObjectShape
 from swarm.sim.physics import SensorSpec, World, WorldConfig, spawn_poses
@@ -122,8 +122,7 @@ class WorldServer:
         self.publish_truth = publish_truth
         self.face: Ros2Face | None = None
         self._ros_seq = 0
-        block = clock == "lockstep"
-        self._congestion = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+        self._congestion = bus.congestion(clock == "lockstep")
 
     # --- bus callbacks (zenoh threads: no zenoh calls, no blocking) --------------------------
 

@@ -26,9 +26,8 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from swarm.hal import ros_interface as ri
-from swarm.hal.ros_interface import ScarabConfig
 from swarm.protocol import bus
+from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import (
     Pose2D,
     RobotTruth,
@@ -39,6 +38,7 @@ from swarm.protocol.messages import (
     encode,
 )
 from swarm.protocol.ros2 import SENSOR_QOS, Node, Subscription, resolve
+from swarm.protocol.scarab_ros2 import ScarabConfig
 from swarm.sim.physics import robot_gaps
 
 log = logging.getLogger("swarm.tracker")
@@ -166,9 +166,5 @@ class TrackerBridge:
                     continue
                 self.session.put(self.keys.truth, encode(truth))
         finally:
-            for entity in entities:
-                try:
-                    entity.undeclare()
-                except Exception as exc:
-                    log.debug("undeclare failed: %s", exc)
+            bus.undeclare_all(*entities)
             self.node.close()
