@@ -1,1 +1,2 @@
-"""The viser supervision dashboard (arrives with its own issue; nothing here yet)."""
+"""The viser supervision dashboard: the floor in 3D, the supervisor's controls, the launcher's
+(`dashboard.app.Dashboard`, started by `swarm dashboard` or `swarm up`)."""

@@ -12,6 +12,7 @@ import math
 import threading
 import time
 from collections import deque
+from typing import Literal, cast
 
 import msgspec
 import numpy as np
@@ -30,6 +31,7 @@ from swarm.protocol.messages import (
     Task,
     TaskStatus,
     Trajectory,
+    TrajectoryKind,
     WorldInfo,
     WorldTruth,
     encode,
@@ -110,12 +112,10 @@ class Dashboard:
         self.errors: deque[tuple[float, float]] = deque(maxlen=2000)
         self.frames = 0
         self._seq = int(time.time() * 1000) % 2**31  # later dashboards outrank earlier ones
-        self._inboxes = {
-            "truth": bus.Inbox(WorldTruth, "dashboard"),
-            "state": bus.Inbox(RobotState, "dashboard"),
-            "task": bus.Inbox(Task, "dashboard"),
-            "status": bus.Inbox(TaskStatus, "dashboard"),
-        }
+        self._truth_inbox = bus.Inbox(WorldTruth, "dashboard")
+        self._state_inbox = bus.Inbox(RobotState, "dashboard")
+        self._task_inbox = bus.Inbox(Task, "dashboard")
+        self._status_inbox = bus.Inbox(TaskStatus, "dashboard")
         self._robots: viser.BatchedMeshHandle | None = None
         self._robot_count = -1
         self._build_scene()
@@ -130,7 +130,7 @@ class Dashboard:
     # --- bus ---------------------------------------------------------------------------------
 
     def _on_truth(self, sample: zenoh.Sample) -> None:
-        truth = self._inboxes["truth"].decode(str(sample.key_expr), bus.payload_of(sample))
+        truth = self._truth_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if truth is not None:
             with self._lock:
                 if self.truth is not None and truth.stamp < self.truth.stamp - 1.0:
@@ -144,20 +144,20 @@ class Dashboard:
                     self.path.append((truth.object.x, truth.object.y))
 
     def _on_state(self, sample: zenoh.Sample) -> None:
-        state = self._inboxes["state"].decode(str(sample.key_expr), bus.payload_of(sample))
+        state = self._state_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if state is not None:
             with self._lock:
                 self.states[bus.Keys.robot_of(str(sample.key_expr))] = (state, time.monotonic())
 
     def _on_task(self, sample: zenoh.Sample) -> None:
-        task = self._inboxes["task"].decode(str(sample.key_expr), bus.payload_of(sample))
+        task = self._task_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if task is not None:
             with self._lock:
                 if self.task is None or task.seq >= self.task.seq or task.stamp < self.task.stamp:
                     self.task = task
 
     def _on_status(self, sample: zenoh.Sample) -> None:
-        status = self._inboxes["status"].decode(str(sample.key_expr), bus.payload_of(sample))
+        status = self._status_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if status is not None:
             with self._lock:
                 self.status, self.status_at = status, time.monotonic()
@@ -179,7 +179,11 @@ class Dashboard:
 
     # --- outgoing: only to the supervisor and the launcher -----------------------------------
 
-    def send_control(self, flag: str | None = None, trajectory: Trajectory | None = None) -> None:
+    def send_control(
+        self,
+        flag: Literal["start", "hold", "resume", "abort"] | None = None,
+        trajectory: Trajectory | None = None,
+    ) -> None:
         self._seq += 1
         self.session.put(
             self.keys.supervisor_control,
@@ -189,11 +193,13 @@ class Dashboard:
         )
         log.info("sent %s%s", flag or "", f" trajectory={trajectory.kind}" if trajectory else "")
 
-    def send_launcher(self, action: str) -> None:
+    def send_launcher(
+        self, action: Literal["add", "remove", "object"], object_name: str | None = None
+    ) -> None:
+        """Ask the launcher for one more robot, one fewer, or (before the start) another object."""
         self._seq += 1
-        self.session.put(
-            self.keys.launcher_control, encode(LauncherCommand(seq=self._seq, action=action))
-        )  # type: ignore[arg-type]
+        command = LauncherCommand(seq=self._seq, action=action, object=object_name)
+        self.session.put(self.keys.launcher_control, encode(command))
 
     # --- scene -------------------------------------------------------------------------------
 
@@ -410,7 +416,7 @@ class Dashboard:
         )
 
     def _trajectory(self) -> Trajectory:
-        kind = self.kind.value
+        kind = cast("TrajectoryKind", self.kind.value)
         heading = math.radians(self.heading.value)
         if kind == "waypoint":
             with self._lock:
@@ -424,7 +430,7 @@ class Dashboard:
         return Trajectory(
             kind=kind,
             speed=self.speed.value,
-            length=self.length.value,  # type: ignore[arg-type]
+            length=self.length.value,
             heading=heading,
             amplitude=self.amplitude.value,
         )

@@ -18,32 +18,44 @@ ROOT = Path(__file__).resolve().parents[1]
 TESTS = [
     (
         "SIGKILL 2 of 6 robots in TRANSPORT",
-        "tests/test_reliability.py::test_killed_robots_are_survived",
+        "tests/integration/test_reliability.py::test_killed_robots_are_survived",
     ),
     (
         "hung robot, router restart, dashboard death",
-        "tests/test_reliability.py::test_realtime_faults_hung_robot_router_restart_and_dashboard",
+        "tests/integration/test_reliability.py::test_realtime_faults_hung_robot_router_restart_and_dashboard",
     ),
     (
         "a robot added mid-task",
-        "tests/test_reliability.py::test_a_robot_added_mid_task_joins_the_cage",
+        "tests/integration/test_reliability.py::test_a_robot_added_mid_task_joins_the_cage",
     ),
     (
         "world server death and return",
-        "tests/test_reliability.py::"
+        "tests/integration/test_reliability.py::"
         "test_world_server_death_stops_motors_and_its_return_ends_the_run_cleanly",
     ),
-    ("fuzzing every key", "tests/test_reliability.py::test_fuzzing_every_key_changes_nothing"),
-    ("two runs on one router", "tests/test_reliability.py::test_two_runs_on_one_router_never_meet"),
-    ("no credential, no entry", "tests/test_security.py::test_without_a_credential_nobody_gets_in"),
+    (
+        "fuzzing every key",
+        "tests/integration/test_reliability.py::test_fuzzing_every_key_changes_nothing",
+    ),
+    (
+        "two runs on one router",
+        "tests/integration/test_reliability.py::test_two_runs_on_one_router_never_meet",
+    ),
+    (
+        "no credential, no entry",
+        "tests/integration/test_security.py::test_without_a_credential_nobody_gets_in",
+    ),
     (
         "forged task and state (ACL)",
-        "tests/test_security.py::test_credentials_publish_only_their_own_keys",
+        "tests/integration/test_security.py::test_credentials_publish_only_their_own_keys",
     ),
-    ("ROS 2 topics under the ACL", "tests/test_security.py::test_ros2_topics_under_the_acl"),
+    (
+        "ROS 2 topics under the ACL",
+        "tests/integration/test_security.py::test_ros2_topics_under_the_acl",
+    ),
     (
         "a host's link cut (3 hosts)",
-        "tests/test_multihost.py::test_three_hosts_cage_and_a_cut_host_stops_safely",
+        "tests/multihost/test_multihost.py::test_three_hosts_cage_and_a_cut_host_stops_safely",
     ),
 ]
 FIGURE = re.compile(r"^(killed 2|hung robot|r06 joined|world killed|fuzz:|host 3 cut).*$", re.M)

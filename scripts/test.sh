@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# Set up everything on a fresh machine and run the test suite:
-#   bash scripts/test.sh            (extra arguments go to pytest)
+# Set up everything on a fresh machine, lint, type-check and run the test suite:
+#   bash scripts/test.sh            (extra arguments go to pytest, e.g. -m unit)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 .venv/bin/ruff check swarm dashboard tests benchmarks scripts
+.venv/bin/ruff format --check swarm dashboard tests benchmarks scripts
+.venv/bin/mypy
 .venv/bin/python -m pytest "$@"

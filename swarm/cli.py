@@ -11,7 +11,7 @@ import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from swarm import __version__
 from swarm.log import configure
@@ -20,15 +20,16 @@ from swarm.protocol import bus
 if TYPE_CHECKING:
     from swarm.hal.base import RobotHAL
     from swarm.protocol.scarab_ros2 import ScarabConfig
+    from swarm.scenario.config import Scenario
 
 Handler = Callable[[argparse.Namespace], int]
 log = logging.getLogger("swarm.cli")
 
 
-def _scenario(args: argparse.Namespace):  # -> Scenario
+def _scenario(args: argparse.Namespace) -> Scenario:
     from swarm.scenario.config import Scenario, load_scenario
 
-    overrides = {
+    overrides: dict[str, Any] = {
         "object": getattr(args, "object", None),
         "robots": getattr(args, "robots", None),
         "seed": getattr(args, "seed", None),
@@ -251,7 +252,7 @@ def _experiment(args: argparse.Namespace) -> int:
     kind = "sweep" if args.which == "ablation" else args.which
     block = args.seeds or ex.DEFAULT_BLOCK.get(kind, "tuning")
     seed = ex.seed_base(block)
-    rows = [r for r in (args.rows or "").split(",") if r]
+    supervisor_rows = [r for r in (args.rows or "").split(",") if r]
     if args.which == "table2":
         sizes = [int(n) for n in args.sizes.split(",")] if args.sizes else None
         per_band = None
@@ -265,7 +266,7 @@ def _experiment(args: argparse.Namespace) -> int:
             args.duration or 600.0,
             overrides,
             scenario,
-            rows=rows or tuple(ex.SUPERVISOR_ROWS),
+            rows=supervisor_rows or tuple(ex.SUPERVISOR_ROWS),
         )
     elif args.which == "table3":
         ff = (False, True) if args.ablation else (False,)
@@ -276,7 +277,7 @@ def _experiment(args: argparse.Namespace) -> int:
             args.duration or 400.0,
             overrides,
             scenario,
-            rows=rows or ("alone", "both"),
+            rows=supervisor_rows or ("alone", "both"),
         )
     elif args.which == "ablation":
         if overrides or scenario:
@@ -288,22 +289,22 @@ def _experiment(args: argparse.Namespace) -> int:
             seed,
             args.duration or 600.0,
             deviations or tuple(ex.DEVIATIONS),
-            *(rows[:1] or ["both"]),
+            *(supervisor_rows[:1] or ["both"]),
         )
-        if len(rows) > 1:
+        if len(supervisor_rows) > 1:
             raise ValueError("ablation runs one supervisor row (--rows ROW)")
     elif args.which == "sweep":
         if not args.param or not args.values:
             raise ValueError("sweep needs --param NAME and --values V1,V2,...")
         parameter = args.param
         named = (args.sizes or "n_min,n_max,20").split(",")
-        sizes = [s if s.startswith("n_") else int(s) for s in named]
+        sweep_sizes: list[str | int] = [s if s.startswith("n_") else int(s) for s in named]
         values = [_value(v) for v in args.values.split(",")]
         trials = ex.sweep_trials(
             parameter,
             values,
             objects,
-            sizes,
+            sweep_sizes,
             args.trials or 5,
             seed,
             args.duration or 600.0,
@@ -324,15 +325,15 @@ def _experiment(args: argparse.Namespace) -> int:
 
         doc = Path(args.doc)
         doc.write_text(refresh_doc_tables(doc.read_text(), Path.cwd()))
-        for kind, path in doc_table_blocks(doc.read_text()):
-            print(f"{doc}: {kind} from {path}")
+        for kind, source in doc_table_blocks(doc.read_text()):
+            print(f"{doc}: {kind} from {source}")
         return 0
     elif args.format:  # report --format csv|parquet: one row per trial
         from swarm.run.results import write_trials
 
         rows = ex.load_results(out / "results.jsonl")
-        path = write_trials(rows, out / f"trials.{args.format}", args.format)
-        print(f"{path}: {len(rows)} trials")
+        written = write_trials(rows, out / f"trials.{args.format}", args.format)
+        print(f"{written}: {len(rows)} trials")
         return 0
     else:  # report: tables and figures again from what the results file holds
         rows = ex.load_results(out / "results.jsonl")

@@ -6,8 +6,18 @@ import zenoh
 
 from swarm.protocol import bus
 from swarm.run.processes import free_port
-from tests.procs import Procs
-from tests.swarm_run import SwarmRun
+from tests.support.procs import Procs
+from tests.support.swarm_run import SwarmRun
+
+TIERS = ("unit", "integration", "multihost", "browser")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Each test's tier is the folder it lives in (tests/unit, tests/integration, ...)."""
+    for item in items:
+        tier = item.path.parent.name
+        if tier in TIERS:
+            item.add_marker(getattr(pytest.mark, tier))
 
 
 @pytest.fixture

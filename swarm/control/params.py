@@ -34,8 +34,8 @@ class ControllerParams:
     gain_surround: float = 10.0
     gain_transport: float = 30.0
     # Deviation (named): K_T scales the rotational term of eq 14 (the paper's is 1). With K_T = 1
-    # an isolated robot already orbits faster than v_max (2 r_cage f ≈ 0.31 m/s on the tube), so
-    # saturation leaves leaders no headroom to pull away and robots bunch instead of spreading.
+    # an isolated robot already orbits near v_max, so saturation leaves leaders no headroom to
+    # pull away and robots bunch instead of spreading (docs/CONTROLLER.md, docs/RESULTS.md).
     gain_orbit: float = 0.35
     # K_T in TRANSPORT alone (None: gain_orbit). A lower one (a deviation, ablated in docs/
     # RESULTS.md) keeps robots from dragging a concave object round while the supervisor's goal

@@ -32,10 +32,9 @@ LEASE_MS = 1500
 # to 4 s); the swarm's promise is to resume within 2 s of a router restart.
 RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
 
-# Client processes run each of Zenoh's thread pools with one worker (the default gives rx two).
-# On the 2-core machine it answered more frames at N = 20 in 5 of 5 paired runs (0.93 against
-# 0.88) and raised the local floor's delivery at 50 processes (docs/PERFORMANCE.md). A
-# ZENOH_RUNTIME in the environment wins; routers keep Zenoh's default.
+# Client processes run each of Zenoh's thread pools with one worker (the default gives rx two):
+# docs/PERFORMANCE.md has the measurement that chose it. A ZENOH_RUNTIME in the environment
+# wins; routers keep Zenoh's default.
 CLIENT_RUNTIME = (
     "("
     + ", ".join(f"{pool}: (worker_threads: 1)" for pool in ("app", "acc", "tx", "rx", "net"))

@@ -233,7 +233,7 @@ class AgentCore:
             battery=frame.power.charge,
             i_plus=decision.i_plus if decision else None,
             i_minus=decision.i_minus if decision else None,
-            regressions=dict(self.controller.regressions),
+            regressions=dict(self.controller.regressions),  # type: ignore[arg-type]
         )
 
 

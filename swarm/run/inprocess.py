@@ -1,8 +1,9 @@
 """The in-process runner: one scenario in lockstep, without separate processes or Zenoh.
 
 It drives the same `World`, `AgentCore` and `SupervisorCore` as a multi-process lockstep run, in
-the same order, so one seed gives the same trajectory either way (tests/test_inprocess.py), at a
-fraction of the cost. Experiment batches use it; live runs stay multi-process.
+the same order, so one seed gives the same trajectory either way
+(tests/integration/test_inprocess.py), at a fraction of the cost. Experiment batches use it; live
+runs stay multi-process.
 
 The order of one tick k, as in `WorldServer._run_lockstep`:
   1. the world's frames for tick k (each names the task in force: the one after judging k − 1);

@@ -40,6 +40,11 @@ class StatusBoard:
     def __bool__(self) -> bool:
         return self.latest is not None
 
+    @property
+    def phase(self) -> str | None:
+        """The task's phase in the latest status, None before the first."""
+        return None if self.latest is None else self.latest.phase
+
     def on_sample(self, sample: zenoh.Sample) -> None:
         key_expr = str(sample.key_expr)
         msg = self.inbox.decode(key_expr, bus.payload_of(sample))
@@ -67,7 +72,7 @@ def dashboard_args(endpoint: str, run: str, port: int) -> list[str]:
 
 ROLES = ("router", "world", "tracker", "supervisor", "agents", "dashboard")
 DEFAULT_ROLES = ["router", "world", "supervisor", "agents", "dashboard"]
-HOST_KEYS = {
+HOST_KEYS: dict[str, type | tuple[type, ...]] = {
     "run": str,
     "roles": list,
     "listen": list,
@@ -204,7 +209,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         agent_extra = [
             "--hal",
             "scarab",
-            *(["--hal-config", plan.hal_config] * bool(plan.hal_config)),
+            *(["--hal-config", plan.hal_config] if plan.hal_config else []),
         ]
     try:
         if "router" in roles:
@@ -235,7 +240,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
             tracker_args = ["tracker", *common, "--smoothing", str(plan.tracker_smoothing)]
             group.start(
                 "tracker",
-                tracker_args + ["--ros2", tracker_config] * bool(tracker_config),
+                tracker_args + (["--ros2", tracker_config] if tracker_config else []),
                 env=plan.env("tracker"),
             )
         dashboard = "dashboard" in roles
@@ -285,7 +290,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                     add_agent()
                     print(f"started {agents[-1]}", flush=True)
                 elif msg.action == "object":
-                    phase = status.latest.phase if status else "idle"
+                    phase = status.phase or "idle"
                     if phase != "idle" or not msg.object:
                         log.warning(
                             "object change refused: only before the start (phase %s)", phase
@@ -312,12 +317,12 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                     print(f"stopped {running[-1]}", flush=True)
             if "supervisor" in roles and group.procs["supervisor"].poll() is not None:
                 break
-            ended = bool(status) and status.latest.phase in ("success", "failure", "aborted")
+            ended = status.phase in ("success", "failure", "aborted")
             if ended and "supervisor" not in roles and exit_when_done:
-                print(f"task ended: {status.latest.phase}", flush=True)
+                print(f"task ended: {status.phase}", flush=True)
                 break
             if not announced_end and ended:
-                print(f"task ended: {status.latest.phase}; Ctrl-C to stop everything", flush=True)
+                print(f"task ended: {status.phase}; Ctrl-C to stop everything", flush=True)
                 announced_end = True
             dead = [
                 n
@@ -356,7 +361,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         group.stop(["router"])
     if report.exists():
         data = json.loads(report.read_text())
-        keys = (
+        shown = (
             "success",
             "phase",
             "t_first_closure",
@@ -369,10 +374,10 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
             "sim_time",
             "wall_time",
         )
-        print(json.dumps({k: data.get(k) for k in keys}, indent=2))
+        print(json.dumps({k: data.get(k) for k in shown}, indent=2))
         print(f"report: {report}")
         return 0 if data.get("success") else 1
     if "supervisor" not in roles:
-        return 0 if status and status.latest.phase == "success" else 1
+        return 0 if status.phase == "success" else 1
     print("no report was written (interrupted?)")
     return 1

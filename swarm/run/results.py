@@ -330,7 +330,7 @@ def plot_success_vs_n(rows: list[Row], path: Path) -> None:
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
-    colours = {}
+    colours: dict[str, str] = {}
     groups = _group(rows, lambda r: (r["labels"]["object"], _row_of(r)))
     for (obj, sup), group in sorted(
         groups.items(), key=lambda item: (_object_order(item[0][0]), ROW_ORDER.get(item[0][1], 9))

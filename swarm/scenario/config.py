@@ -13,7 +13,7 @@ import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from swarm.control.cage import Cage
 from swarm.control.params import ControllerParams
@@ -47,7 +47,7 @@ class Scenario:
     spawn_inner: float = 1.0  # start annulus, metres outside the cage (E1: 1-3 m)
     spawn_outer: float = 3.0
     seed: int = 1
-    clock: str = "realtime"
+    clock: Literal["realtime", "lockstep"] = "realtime"
     dt: float = 0.05
     duration: float = 600.0  # simulated seconds before the supervisor declares failure
     trajectory: str = "waypoint"
@@ -97,12 +97,11 @@ class Scenario:
     def shape(self) -> ObjectShape:
         make = NAMED.get(self.object)
         shape = make() if make is not None else load_object(Path(self.object))
-        overrides = {}
         if self.object_mass is not None:
-            overrides["mass"] = self.object_mass
+            shape = replace(shape, mass=self.object_mass)
         if self.object_friction is not None:
-            overrides["friction"] = self.object_friction
-        return replace(shape, **overrides) if overrides else shape
+            shape = replace(shape, friction=self.object_friction)
+        return shape
 
     def params(self) -> ControllerParams:
         """The controller's parameters: the scenario's overrides, and R0 from the scenario

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import pymunk
@@ -390,7 +391,10 @@ class World:
         return count
 
     def truth(
-        self, clock: str, rejected: dict[str, int] | None = None, dropped: list[str] | None = None
+        self,
+        clock: Literal["realtime", "lockstep"],
+        rejected: dict[str, int] | None = None,
+        dropped: list[str] | None = None,
     ) -> WorldTruth:
         """The exact state of the floor (for the judge and displays) with the tracker's view of
         it (for the supervisor's decisions)."""
@@ -399,7 +403,7 @@ class World:
             tick=self.tick,
             stamp=self.time,
             clock=clock,
-            robots=self.robot_truth(),  # type: ignore[arg-type]
+            robots=self.robot_truth(),
             object=self.object_pose(),
             object_contacts=self.object_contacts(),
             overlaps=overlaps,

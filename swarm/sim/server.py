@@ -15,7 +15,7 @@ import threading
 import time
 import uuid
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import msgspec
 import numpy as np
@@ -61,7 +61,7 @@ class WorldServer:
         session: zenoh.Session,
         keys: bus.Keys,
         world: World,
-        clock: str = "realtime",
+        clock: Literal["realtime", "lockstep"] = "realtime",
         spawn: list[Pose2D] | None = None,
         expected_robots: int = 0,
         lockstep_timeout: float = 5.0,
@@ -356,7 +356,7 @@ class WorldServer:
                 self.keys.all_alive, self._on_alive, history=True
             ),
         ]
-        subs.append(self.session.declare_queryable(self.keys.world_info, self._on_info_query))
+        info = self.session.declare_queryable(self.keys.world_info, self._on_info_query)
         token = self.session.liveliness().declare_token(self.keys.world_alive)
         try:
             if self.clock == "lockstep":
@@ -364,11 +364,7 @@ class WorldServer:
             else:
                 self._run_realtime(stop)
         finally:
-            for entity in [*subs, token, *self._publishers.values()]:
-                try:
-                    entity.undeclare()
-                except Exception as exc:
-                    log.debug("undeclare failed: %s", exc)
+            bus.undeclare_all(*subs, info, token, *self._publishers.values())
             if self.face is not None:
                 self.face.close()
 

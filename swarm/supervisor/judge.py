@@ -142,7 +142,7 @@ class Judge:
             if self._last_mode.get(robot) == Mode.TRANSPORT and s.mode == Mode.SURROUND:
                 m.mode_regressions += 1
             self._last_mode[robot] = s.mode
-            m.regressions_by_robot[robot] = dict(s.regressions)
+            m.regressions_by_robot[robot] = {str(k): v for k, v in s.regressions.items()}
         modes = [s.mode for s in used.values()]
         if m.t_first_closure is None and any(s.closure for s in used.values()):
             m.t_first_closure = elapsed

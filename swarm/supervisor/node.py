@@ -41,9 +41,11 @@ class Supervisor:
     re-broadcasts it, publishes status, and in lockstep acknowledges every judged tick."""
 
     def __init__(self, session: zenoh.Session, keys: bus.Keys, *args: Any, **kwargs: Any) -> None:
-        """The bus session and key space, then `SupervisorCore`'s arguments."""
+        """The bus session and key space, then `SupervisorCore`'s arguments (but `announce`: this
+        node broadcasts)."""
         self._clock: str | None = None  # the world's, from its truth
-        self.core = SupervisorCore(*args, announce=self._announce, **kwargs)
+        self.core = SupervisorCore(*args, **kwargs)
+        self.core.announce = self._announce
         self.session, self.keys = session, keys
         self.truth_inbox = bus.Inbox(WorldTruth, "supervisor")
         self.state_inbox = bus.Inbox(RobotState, "supervisor")

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from swarm.control.modes import Mode
-from tests.conftest import free_port
-from tests.swarm_run import SwarmRun
+from swarm.run.processes import free_port
+from tests.support.swarm_run import SwarmRun
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(240)]
+pytestmark = pytest.mark.timeout(240)
 
 CHROMIUM = "/usr/bin/chromium"
 FLAGS = [
@@ -25,7 +25,7 @@ FLAGS = [
     "--use-angle=swiftshader",
     "--enable-unsafe-swiftshader",
 ]
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts"
 
 
 @pytest.fixture

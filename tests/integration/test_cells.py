@@ -9,7 +9,7 @@ from swarm.protocol import bus
 from swarm.run.inprocess import robot_keys, run_inprocess
 from swarm.scenario.config import Scenario
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(200)]
+pytestmark = pytest.mark.timeout(200)
 
 
 def test_cell_keys():

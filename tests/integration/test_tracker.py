@@ -13,8 +13,6 @@ from swarm.protocol.ros2 import Node
 from swarm.protocol.scarab_ros2 import ScarabConfig
 from swarm.sim.tracker import TrackerBridge
 
-pytestmark = pytest.mark.multiprocess
-
 
 def test_tracked_robots_and_object_become_world_truth(session, run_id):
     keys = bus.Keys(run_id)

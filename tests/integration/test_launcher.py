@@ -12,9 +12,9 @@ import zenoh
 
 from swarm.protocol import bus
 from swarm.protocol.messages import LauncherCommand, SupervisorControl, WorldInfo, encode
-from tests.conftest import free_port
+from swarm.run.processes import free_port
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(120)]
+pytestmark = pytest.mark.timeout(120)
 
 
 def alive_robots(session: zenoh.Session, keys: bus.Keys) -> set[str]:
@@ -129,7 +129,7 @@ def test_deployment_examples_are_valid(tmp_path):
     from swarm.run.launcher import host_plan, load_host_config
     from swarm.scenario.config import load_scenario
 
-    deploy = Path(__file__).resolve().parents[1] / "deploy"
+    deploy = Path(__file__).resolve().parents[2] / "deploy"
     assert ScarabConfig.load(deploy / "robot.toml") == ScarabConfig()  # it documents the defaults
     args = argparse.Namespace(
         run="demo",

@@ -22,9 +22,9 @@ from swarm.protocol.ros2 import deserialize, serialize, type_hash
 from swarm.run.inprocess import run_inprocess
 from swarm.run.processes import free_port
 from swarm.scenario.config import Scenario
-from tests.swarm_run import SwarmRun, agent_keys
+from tests.support.swarm_run import SwarmRun, agent_keys
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]
+pytestmark = pytest.mark.timeout(300)
 
 USERS = ["supervisor", "world", "monitor", "dashboard", "r00", "r01", "r02", "r03"]
 ROLES = {

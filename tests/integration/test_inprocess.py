@@ -7,8 +7,8 @@ import sys
 import pytest
 
 from swarm.run.inprocess import run_inprocess
+from swarm.run.processes import free_port
 from swarm.scenario.config import Scenario
-from tests.conftest import free_port
 
 COMPARED = (
     "success",
@@ -27,7 +27,6 @@ COMPARED = (
 )
 
 
-@pytest.mark.multiprocess
 @pytest.mark.timeout(180)
 def test_inprocess_and_multiprocess_lockstep_give_the_same_trajectory(procs, tmp_path):
     sc = Scenario(

@@ -21,7 +21,7 @@ from swarm.protocol.messages import (
     WorldTruth,
     encode,
 )
-from tests.procs import Procs
+from tests.support.procs import Procs
 
 
 def toml_value(v: Any) -> str:

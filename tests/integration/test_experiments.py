@@ -217,7 +217,7 @@ def test_report_writes_one_csv_row_per_trial_of_the_table2_batch(tmp_path):
     import sys
     from pathlib import Path
 
-    batch = Path(__file__).parent.parent / "docs" / "results" / "table2-evaluation"
+    batch = Path(__file__).resolve().parents[2] / "docs" / "results" / "table2-evaluation"
     shutil.copy(batch / "results.jsonl", tmp_path / "results.jsonl")
     command = [sys.executable, "-m", "swarm", "experiment", "report"]
     done = subprocess.run(

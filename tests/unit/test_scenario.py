@@ -1,6 +1,7 @@
 """Scenario files and object files: what `swarm up --scenario` and `--object PATH` read."""
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -127,3 +128,20 @@ def test_the_workspace_radius_follows_the_scenario_unless_given(tmp_path):
     assert big.params().workspace_radius == pytest.approx(big.cage().radius + 3.0 + 1.0)
     given = Scenario(object=_big_polygon(tmp_path), controller={"workspace_radius": 7.5})
     assert given.params().workspace_radius == 7.5
+
+
+EXAMPLES = sorted(Path(__file__).resolve().parents[2].glob("examples/*.toml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
+def test_every_example_loads_and_its_team_can_cage_its_object(path):
+    sc = load_scenario(path)
+    lo, hi = sc.team_range()
+    assert lo <= sc.robots <= hi, (path.name, sc.robots, (lo, hi))
+    assert sc.check_team() is None
+    assert path.read_text().startswith("#"), "an example says what it shows and how to run it"
+
+
+def test_the_examples_cover_what_the_readme_promises():
+    names = {p.stem for p in EXAMPLES}
+    assert {"torus", "l_shape", "polyline", "beam", "lab_rehearsal"} <= names

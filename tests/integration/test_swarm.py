@@ -14,9 +14,9 @@ from swarm.control.modes import Mode
 from swarm.protocol.messages import Trajectory
 from swarm.run.inprocess import run_inprocess
 from swarm.scenario.config import Scenario
-from tests.swarm_run import agent_keys
+from tests.support.swarm_run import agent_keys
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(300)]
+pytestmark = pytest.mark.timeout(300)
 
 LOCKSTEP = {"clock": "lockstep", "seed": 1, "duration": 300.0}
 

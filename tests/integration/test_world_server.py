@@ -13,7 +13,7 @@ from swarm.protocol import bus
 from swarm.protocol.messages import Pose2D, WorldCommand, WorldTruth, encode
 from swarm.sim.server import DEPARTED_GRACE_S
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(90)]
+pytestmark = pytest.mark.timeout(90)
 
 
 def latest_truth(session, keys, timeout=5.0, hal=None) -> WorldTruth:
@@ -271,7 +271,7 @@ def test_robots_are_added_and_removed_while_running(procs, router, session, run_
 
 
 def test_world_waits_for_a_router_that_is_not_there_yet(procs, run_id):
-    from tests.conftest import free_port
+    from swarm.run.processes import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     start_world(procs, endpoint, run_id, "--clock", "realtime")

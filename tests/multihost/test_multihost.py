@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from tests import hosts as test_hosts
-from tests.swarm_run import toml
+from tests.support import hosts as test_hosts
+from tests.support.swarm_run import toml
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(480)]
+pytestmark = pytest.mark.timeout(480)
 
 WHY = test_hosts.unavailable()
 ROUTER_PORT = 7447

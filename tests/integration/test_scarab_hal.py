@@ -14,8 +14,6 @@ from swarm.protocol.messages import Odometry, Pose2D, Power
 from swarm.protocol.ros2 import Attachment, Node, Ros2Layout, deserialize, type_hash
 from swarm.protocol.scarab_ros2 import ScarabConfig
 
-pytestmark = pytest.mark.multiprocess
-
 
 class FakeRobot:
     """The robot's side of the topics: pose, object, odometry, battery out; cmd_vel in."""

@@ -10,9 +10,9 @@ import pytest
 import zenoh
 
 from swarm.protocol import bus
-from tests.swarm_run import toml
+from tests.support.swarm_run import toml
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(400)]
+pytestmark = pytest.mark.timeout(400)
 
 
 def ros_graph(endpoint: str) -> set[str]:

@@ -16,12 +16,12 @@ from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import MotorCommand, SupervisorAck, encode
 from swarm.protocol.ros2 import deserialize
 from swarm.run.inprocess import run_inprocess
+from swarm.run.processes import free_port
 from swarm.scenario.config import Scenario
-from tests.conftest import free_port
-from tests.fuzzer import Fuzzer
-from tests.swarm_run import agent_keys
+from tests.support.fuzzer import Fuzzer
+from tests.support.swarm_run import agent_keys
 
-pytestmark = [pytest.mark.multiprocess, pytest.mark.timeout(400)]
+pytestmark = pytest.mark.timeout(400)
 
 V_MAX, W_MAX = 0.3, 2.9
 TORUS_TO_GOAL = {"object": "torus", "trajectory": "waypoint", "goal": [1.0, 0.6], "seed": 1}

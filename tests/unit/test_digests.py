@@ -4,7 +4,7 @@ trace and report.
 A change of layout, a rename or a refactor must leave every digest as it is; a change of the
 science changes them, and then the new digests go in with the commit that explains why. The
 digests hold for the package versions the project installs (pip's constraints); the trajectory
-itself does not depend on the CPU's kernels (tests/test_reproducible.py).
+itself does not depend on the CPU's kernels (tests/integration/test_reproducible.py).
 """
 
 import hashlib

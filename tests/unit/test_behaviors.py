@@ -13,7 +13,7 @@ from swarm.control.controller import CagingController, NeighbourStates
 from swarm.control.modes import Mode
 from swarm.control.params import ControllerParams
 from swarm.scenario.shapes import l_shape, torus
-from tests.kinematic import simulate
+from tests.support.kinematic import simulate
 
 P = ControllerParams()
 

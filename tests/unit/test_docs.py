@@ -10,7 +10,7 @@ import pytest
 
 from swarm.run.results import doc_table_blocks, refresh_doc_tables
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
@@ -83,3 +83,34 @@ def test_every_success_count_the_text_cites_is_in_a_table():
     prose = "\n".join(line for line in lines if not line.startswith("|"))
     for count in re.findall(r"(?<![\w/.])(\d+/\d+)(?![\w/])", prose):
         assert count in cells, f"docs/RESULTS.md cites {count}, which no table holds"
+
+
+def _layout_table() -> str:
+    text = (ROOT / "README.md").read_text()
+    return text[text.index("## Layout") : text.index("\n## ", text.index("## Layout") + 3)]
+
+
+def test_the_readmes_layout_table_matches_the_tree():
+    """Every module the table names exists, and every module of swarm/ is named in it (by path
+    or by its package's row, as `name.py`)."""
+    table = _layout_table()
+    named = r"`((?:swarm|dashboard|tests|benchmarks|deploy|examples)/[^`]*)`"
+    for path in re.findall(named, table):
+        assert (ROOT / path).exists(), f"README's layout names {path}, which does not exist"
+    for module in sorted((ROOT / "swarm").rglob("*.py")):
+        rel = module.relative_to(ROOT)
+        if module.name in ("__init__.py", "__main__.py"):
+            continue
+        row = next((r for r in table.splitlines() if f"`{rel.parent}/`" in r), "")
+        assert f"`{rel}`" in table or f"`{module.name}`" in row, f"{rel} is not in README's layout"
+
+
+def test_nothing_refers_to_a_file_outside_the_repository():
+    shared = "shared"  # spelled apart, so this test does not find itself
+    outside = re.compile("|".join((rf"\.\./{shared}", f"{shared}/reference", f"{shared}/hooks")))
+    for path in [*ROOT.glob("*.md"), *(ROOT / "docs").glob("*.md")]:
+        assert not outside.search(path.read_text()), path
+    for folder in ("swarm", "dashboard", "tests", "benchmarks", "scripts", "deploy", "examples"):
+        for path in (ROOT / folder).rglob("*"):
+            if path.is_file() and path.suffix in (".py", ".toml", ".sh", ".json5", ".md", ".yaml"):
+                assert not outside.search(path.read_text()), path.relative_to(ROOT)
