@@ -32,9 +32,9 @@ from swarm.run.processes import free_port
 ROOT = Path(__file__).resolve().parents[1]
 _PUBLISHER = """
 import sys, time
-from swarm import bus
+from swarm.protocol import bus
 from benchmarks.handlers import sample_state
-from swarm.messages import encode
+from swarm.protocol.messages import encode
 session = bus.open_client(sys.argv[1], "benchmark")
 pubs = [session.declare_publisher(f"swarm/h/robot/r{k:03d}/state") for k in range(19)]
 time.sleep(0.5)

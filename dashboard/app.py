@@ -47,6 +47,7 @@ MODE_COLOURS = {
 }
 UNKNOWN_COLOUR = (150, 150, 150)
 STALE_S = 2.0
+DEFAULT_ROBOT_RADIUS = 0.15  # m, until the world says (its WorldInfo)
 
 
 def disc_mesh(radius: float, height: float, sides: int = 24) -> tuple[np.ndarray, np.ndarray]:
@@ -216,7 +217,7 @@ class Dashboard:
         )
         s.scene.add_light_ambient("/ambient", intensity=1.0)
         s.scene.add_light_directional("/sun", intensity=1.0, position=(0.0, 0.0, 10.0))
-        self._disc = disc_mesh(0.15, 0.05)
+        self._disc_radius = 0.0  # the robots' disc as drawn (the world's robot radius)
 
         @s.scene.on_pointer_event(event_type="click")
         def _(event: viser.ScenePointerEvent) -> None:
@@ -256,14 +257,16 @@ class Dashboard:
             [[math.cos(r.theta / 2), 0, 0, math.sin(r.theta / 2)] for r in truth.robots],
             dtype=np.float32,
         ).reshape(-1, 4)
-        if n != self._robot_count:
+        radius = info.robot_radius if info is not None else DEFAULT_ROBOT_RADIUS
+        if n != self._robot_count or radius != self._disc_radius:
+            self._disc_radius = radius
             if self._robots is not None:
                 self._robots.remove()
                 self._robots = None
             if n:
                 self._robots = s.add_batched_meshes_simple(
                     "/robots",
-                    *self._disc,
+                    *disc_mesh(radius, 0.05),
                     batched_wxyzs=quats,
                     batched_positions=pos,
                     batched_colors=colours,
@@ -281,8 +284,8 @@ class Dashboard:
                     pos + np.array([0.0, 0.0, 0.06]),
                     pos
                     + np.c_[
-                        0.15 * np.cos([r.theta for r in truth.robots]),
-                        0.15 * np.sin([r.theta for r in truth.robots]),
+                        radius * np.cos([r.theta for r in truth.robots]),
+                        radius * np.sin([r.theta for r in truth.robots]),
                         np.full(n, 0.06),
                     ],
                 ],
@@ -303,18 +306,22 @@ class Dashboard:
                     "/object_hole", polyline_segments(hole, True), (200, 40, 40), thickness=0.03
                 )
         if task is not None:
-            cage = Cage.for_object(
-                task.object.d_min,
-                task.object.d_max,
-                task.object.eps,
-                ControllerParams(),
-                task.object.enclosing_radius,
-            )
+            # The supervisor's cage, as the task carries it (an older supervisor's task does not:
+            # then the cage of the default parameters).
+            r_cage = task.cage_radius
+            if r_cage is None:
+                r_cage = Cage.for_object(
+                    task.object.d_min,
+                    task.object.d_max,
+                    task.object.eps,
+                    ControllerParams(),
+                    task.object.enclosing_radius,
+                ).radius
             c_ref, _ = reference(task.trajectory, truth.stamp)
             centre = c_ref if c_ref is not None else obj
             s.add_line_segments(
                 "/cage",
-                polyline_segments(circle_points(centre, cage.radius), True),
+                polyline_segments(circle_points(centre, r_cage), True),
                 (120, 120, 255),
                 thickness=0.01,
             )

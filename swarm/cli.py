@@ -45,16 +45,20 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     return Scenario(**{k: v for k, v in overrides.items() if v is not None})
 
 
-def _common(p: argparse.ArgumentParser, scenario: bool = True) -> None:
-    p.add_argument("--connect", default=bus.DEFAULT_ENDPOINT, help="router endpoint")
-    p.add_argument("--run", default="demo", help="run id (namespace of every key)")
+def _common(p: argparse.ArgumentParser, scenario: bool = True, on_the_bus: bool = True) -> None:
+    """The options every role shares; `on_the_bus=False` for commands that open no session
+    (no router, run id or clock: `swarm run` is lockstep in one process)."""
+    if on_the_bus:
+        p.add_argument("--connect", default=bus.DEFAULT_ENDPOINT, help="router endpoint")
+        p.add_argument("--run", default="demo", help="run id (namespace of every key)")
     p.add_argument("--log-level", default="INFO")
     if scenario:
         p.add_argument("--scenario", help="TOML scenario file")
         p.add_argument("--object", help="torus | L | PATH.toml")
         p.add_argument("--robots", type=int)
         p.add_argument("--seed", type=int)
-        p.add_argument("--clock", choices=["realtime", "lockstep"])
+        if on_the_bus:
+            p.add_argument("--clock", choices=["realtime", "lockstep"])
         p.add_argument("--trajectory", choices=["waypoint", "linear", "sinusoidal", "polyline"])
         p.add_argument("--goal", help="X,Y of the waypoint")
         p.add_argument("--duration", type=float, help="simulated seconds before failure")
@@ -471,7 +475,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run", help="run one scenario in this process (lockstep, no Zenoh): the experiments' runner"
     )
-    _common(p)
+    _common(p, on_the_bus=False)
     p.add_argument("--report", help="write the run report (JSON) here")
     p.add_argument("--trace", help="write the per-tick trace (JSON) here")
     p.add_argument("--no-laser", action="store_true", help="skip the laser (unused by the caging)")

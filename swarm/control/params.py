@@ -7,6 +7,7 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Literal
 
+import msgspec
 import numpy as np
 from numpy.typing import NDArray
 
@@ -218,12 +219,16 @@ class ControllerParams:
 
     @classmethod
     def from_dict(cls, values: dict[str, object]) -> ControllerParams:
-        """Build from a mapping, rejecting unknown names with a clear error."""
+        """Build from a mapping (a scenario's [controller] table, a results file's record): an
+        unknown name, a value of the wrong type or out of range is an error that names it."""
         known = {f.name for f in fields(cls)}
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"ControllerParams: unknown parameter(s) {sorted(unknown)}")
-        return cls(**values)  # type: ignore[arg-type]
+        try:
+            return msgspec.convert(values, cls)
+        except msgspec.ValidationError as exc:
+            raise ValueError(f"ControllerParams: {exc}") from exc
 
 
 def finite_point(x: Array, name: str) -> Array:

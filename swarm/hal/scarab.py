@@ -2,8 +2,8 @@
 
 The robot (or the world server's `--ros2` face, which speaks the same topics) publishes odometry,
 laser scans and battery state; the motion-capture system publishes the robot's and the object's
-pose; the HAL sends `cmd_vel`. No ROS installation and no bridge process: `swarm.ros2` lays the
-topics out as rmw_zenoh does (or as zenoh-bridge-ros2dds does, by configuration).
+pose; the HAL sends `cmd_vel`. No ROS installation and no bridge process: `swarm.protocol.ros2`
+lays the topics out as rmw_zenoh does (or as zenoh-bridge-ros2dds does, by configuration).
 
 The clock is the tracker's: a frame is made when a fresh robot pose arrives and at least one
 control period (in the tracker's time) has passed since the last frame. Safety as on the

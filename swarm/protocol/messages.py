@@ -169,6 +169,8 @@ class Task(Message, frozen=True):
     trajectory: Trajectory
     flag: Flag = "idle"
     global_closure: bool | None = None  # the paper's hardware runs: closure decided globally
+    # The caging radius the supervisor judges by, for display (robots compute their own).
+    cage_radius: Annotated[float, Meta(gt=0.0, le=100.0)] | None = None
 
 
 class SupervisorControl(Message, frozen=True):
@@ -267,7 +269,7 @@ class LauncherCommand(Message, frozen=True):
 
     seq: Count
     action: Literal["add", "remove", "object"]
-    object: str | None = None  # a name of swarm.shapes.NAMED or a path, with action "object"
+    object: str | None = None  # with action "object": a name of shapes.NAMED or an object file
 
 
 class WorldCommand(Message, frozen=True):

@@ -30,6 +30,8 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 ENV = "SWARM_SECURITY"
 ROLES = ("supervisor", "world", "tracker", "dashboard", "launcher", "monitor", "robot")
 PUBLISH = ["put", "delete", "liveliness_token", "declare_queryable", "reply"]
@@ -60,6 +62,24 @@ ROLE_RIGHTS: dict[str, list[tuple[list[str], list[str]]]] = {
 }
 
 
+class RouterSecurity(msgspec.Struct, forbid_unknown_fields=True):
+    """A router's [router] table: its certificate and key, the users and their roles."""
+
+    certificate: str
+    private_key: str
+    dictionary: str | None = None
+    roles: dict[str, str] = {}
+
+
+class SecurityFile(msgspec.Struct, forbid_unknown_fields=True):
+    """A process's security file ($SWARM_SECURITY): its credential, the CA, a router's table."""
+
+    user: str | None = None
+    password: str | None = None
+    root_ca: str | None = None
+    router: RouterSecurity | None = None
+
+
 def load(path: str | Path | None = None) -> dict[str, Any] | None:
     """The security file named by `path` or $SWARM_SECURITY, paths made absolute; None if
     neither is set. Errors name the file and the key."""
@@ -67,11 +87,11 @@ def load(path: str | Path | None = None) -> dict[str, Any] | None:
     if not path:
         return None
     path = Path(path)
-    data = tomllib.loads(path.read_text())
-    known = {"user", "password", "root_ca", "router"}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f"{path}: unknown keys {unknown} (known: {sorted(known)})")
+    try:
+        msgspec.toml.decode(path.read_bytes(), type=SecurityFile)  # keys and types
+        data = tomllib.loads(path.read_text())
+    except (OSError, msgspec.DecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ValueError(f"{path}: {exc}") from exc
 
     def absolute(value: str) -> str:
         return str(value if Path(value).is_absolute() else (path.parent / value).resolve())

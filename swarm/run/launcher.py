@@ -12,11 +12,11 @@ import logging
 import os
 import threading
 import time
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
+import msgspec
 import zenoh
 
 from swarm.protocol import bus, security
@@ -72,21 +72,24 @@ def dashboard_args(endpoint: str, run: str, port: int) -> list[str]:
 
 ROLES = ("router", "world", "tracker", "supervisor", "agents", "dashboard")
 DEFAULT_ROLES = ["router", "world", "supervisor", "agents", "dashboard"]
-HOST_KEYS: dict[str, type | tuple[type, ...]] = {
-    "run": str,
-    "roles": list,
-    "listen": list,
-    "peers": list,
-    "connect": str,
-    "robot_keys": list,
-    "hal": str,
-    "hal_config": str,
-    "ros2_config": str,
-    "scenario": str,
-    "dashboard_port": int,
-    "tracker_smoothing": (int, float),
-    "security": dict,
-}
+
+
+class HostFile(msgspec.Struct, forbid_unknown_fields=True):
+    """A host's deployment file (deploy/*.toml): every key optional, each with its type."""
+
+    run: str | msgspec.UnsetType = msgspec.UNSET
+    roles: list[str] | msgspec.UnsetType = msgspec.UNSET
+    listen: list[str] | msgspec.UnsetType = msgspec.UNSET
+    peers: list[str] | msgspec.UnsetType = msgspec.UNSET
+    connect: str | msgspec.UnsetType = msgspec.UNSET
+    robot_keys: list[str] | msgspec.UnsetType = msgspec.UNSET
+    hal: Literal["simulated", "scarab"] | msgspec.UnsetType = msgspec.UNSET
+    hal_config: str | msgspec.UnsetType = msgspec.UNSET
+    ros2_config: str | msgspec.UnsetType = msgspec.UNSET
+    scenario: str | msgspec.UnsetType = msgspec.UNSET
+    dashboard_port: int | msgspec.UnsetType = msgspec.UNSET
+    tracker_smoothing: float | msgspec.UnsetType = msgspec.UNSET
+    security: dict[str, str] | msgspec.UnsetType = msgspec.UNSET
 
 
 @dataclass
@@ -114,18 +117,19 @@ class HostPlan:
 
 
 def load_host_config(path: str | Path) -> dict[str, Any]:
-    """A host's deployment file (TOML): the keys of `HOST_KEYS`, relative paths against the
-    file's folder. Unknown keys and wrong types are errors that name them."""
+    """A host's deployment file (TOML, the keys of `HostFile`), relative paths against the
+    file's folder. An unknown key or a wrong type is an error naming the file, the key and the
+    type expected."""
     path = Path(path)
-    data = tomllib.loads(path.read_text())
-    unknown = sorted(set(data) - set(HOST_KEYS))
-    if unknown:
-        raise ValueError(f"{path}: unknown keys {unknown} (known: {sorted(HOST_KEYS)})")
-    for key, value in data.items():
-        kind = HOST_KEYS[key]
-        if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
-            name = "number" if isinstance(kind, tuple) else kind.__name__
-            raise ValueError(f"{path}: {key} must be a {name}, got {value!r}")
+    try:
+        decoded = msgspec.toml.decode(path.read_bytes(), type=HostFile)
+    except (OSError, msgspec.DecodeError) as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+    data = {
+        key: getattr(decoded, key)
+        for key in decoded.__struct_fields__
+        if getattr(decoded, key) is not msgspec.UNSET
+    }
     for key in ("hal_config", "ros2_config", "scenario"):
         if key in data and not Path(data[key]).is_absolute():
             data[key] = str((path.parent / data[key]).resolve())

@@ -2,7 +2,7 @@
 
 Like an ARGoS experiment file: the object, the robots' start region, the trajectory, the clock and
 the seed, plus optional overrides of controller parameters. An object may be one of
-`swarm.shapes.NAMED` (`torus`, `L`, `box`, `tee`, `beam`), or a path to a TOML file with an
+`swarm.scenario.shapes.NAMED` (`torus`, `L`, `box`, `tee`, `beam`), or a path to a TOML file with an
 `[object]` table: `vertices = [[x, y], ...]`, `mass`, `friction`.
 """
 
@@ -14,6 +14,8 @@ import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
+
+import msgspec
 
 from swarm.control.cage import Cage
 from swarm.control.params import ControllerParams
@@ -202,7 +204,10 @@ def load_scenario(path: Path, **overrides: Any) -> Scenario:
         raise ValueError(f"scenario file {path}: unknown keys {sorted(unknown)}")
     if "object" in data and data["object"] not in NAMED:
         data["object"] = str((path.parent / data["object"]).resolve())
-    if data.get("goal") is not None:
-        data["goal"] = tuple(data["goal"])
     data.update({k: v for k, v in overrides.items() if v is not None})
-    return Scenario(**data)
+    try:
+        sc = msgspec.convert(data, Scenario)  # each key's type, then Scenario's own checks
+        sc.params()
+    except (msgspec.ValidationError, ValueError) as exc:
+        raise ValueError(f"scenario file {path}: {exc}") from exc
+    return sc

@@ -79,6 +79,7 @@ class SupervisorCore:
             trajectory=trajectory,
             flag="start" if autostart else "idle",
             global_closure=False if global_closure else None,
+            cage_radius=cage.radius,
         )
         self.judge_ = Judge(cage, offset, duration)
         self.phase = "idle" if not autostart else "approach"

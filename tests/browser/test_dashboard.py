@@ -111,11 +111,18 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
         page.get_by_role("button", name="E-STOP").click()
         run.wait_for(lambda: run.tasks and run.tasks[-1].flag == "abort", 10, "abort broadcast")
         seen = time.monotonic()
-        time.sleep(0.6)
-        later = [s for _, s in run.states[-40:]]
-        assert later and all(s.vx == 0.0 and s.vy == 0.0 for s in later)
-        assert all(s.mode == Mode.APPROACH for s in later)
+
+        def every_robot_stopped() -> bool:
+            last = {key: s for key, s in run.states}  # each robot's newest state
+            return bool(last) and all(
+                s.vx == 0.0 and s.vy == 0.0 and s.mode == Mode.APPROACH for s in last.values()
+            )
+
+        run.wait_for(every_robot_stopped, 5, "every robot stopped")
         assert time.monotonic() - seen < 5
+        time.sleep(0.5)  # and they stay stopped
+        later = [s for _, s in run.states[-20:]]
+        assert all(s.vx == 0.0 and s.vy == 0.0 for s in later)
         (ARTIFACTS / "dashboard-after-estop.png").write_bytes(page.screenshot())
 
         # The world server dies: the page says so instead of freezing; it comes back: all clear.

@@ -162,7 +162,7 @@ def test_deployment_examples_are_valid(tmp_path):
     with pytest.raises(ValueError, match="listen_on"):
         load_host_config(bad)
     bad.write_text('roles = "agents"\n')
-    with pytest.raises(ValueError, match="roles must be a list"):
+    with pytest.raises(ValueError, match=r"host.toml: Expected `array`, got `str` - at `\$.roles`"):
         load_host_config(bad)
 
 

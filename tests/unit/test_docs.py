@@ -114,3 +114,15 @@ def test_nothing_refers_to_a_file_outside_the_repository():
         for path in (ROOT / folder).rglob("*"):
             if path.is_file() and path.suffix in (".py", ".toml", ".sh", ".json5", ".md", ".yaml"):
                 assert not outside.search(path.read_text()), path.relative_to(ROOT)
+
+
+def test_the_start_up_table_is_its_benchmark_file():
+    medians = json.loads((ROOT / "docs/results/startup-2026-12-15.json").read_text())["medians"]
+    text = (ROOT / "docs" / "PERFORMANCE.md").read_text()
+    for label, name in (("the layout by concern", "this checkout"), ("0c86420", "0c86420")):
+        m = medians[name]
+        scipy = "yes" if m["scipy"] else "no"
+        row = f"| {label} | {m['imports_ms']:.0f} | {m['peak_rss_mb']:.1f} | {scipy} |"
+        assert row in text, row
+    saved = medians["0c86420"]["peak_rss_mb"] - medians["this checkout"]["peak_rss_mb"]
+    assert f"with {saved:.0f} MB less" in text

@@ -36,6 +36,10 @@ def test_scenario_file_with_a_polygon_object(tmp_path):
         ("controller = { gain_aproach = 1.0 }\n", "unknown parameter"),
         ("controller = { length_unit = -1.0 }\n", "length_unit"),
         ("robots = [\n", "scenario file"),
+        ('robots = "four"\n', r"bad.toml: Expected `int`, got `str` - at `\$.robots`"),
+        ("goal = [1.0]\n", r"bad.toml: .*at `\$.goal`"),
+        ('controller = { gain_orbit = "fast" }\n', r"bad.toml: .*`float`.*`\$.gain_orbit`"),
+        ("controller = { debounce_ticks = 2.5 }\n", r"bad.toml: .*`int`.*`\$.debounce_ticks`"),
     ],
 )
 def test_bad_scenarios_say_what_is_wrong(tmp_path, text, match):
@@ -145,3 +149,33 @@ def test_every_example_loads_and_its_team_can_cage_its_object(path):
 def test_the_examples_cover_what_the_readme_promises():
     names = {p.stem for p in EXAMPLES}
     assert {"torus", "l_shape", "polyline", "beam", "lab_rehearsal"} <= names
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ('user = "robot-r01"\nusr = "x"\n', r"sec.toml: Object contains unknown field `usr`"),
+        ("password = 12\n", r"sec.toml: Expected `str \| null`, got `int` - at `\$.password`"),
+        ('[router]\ncertificate = "c"\n', r"sec.toml: Object missing required field `private_key`"),
+        ('[router]\ncertificate = "c"\nprivate_key = "k"\n[router.roles]\nr = 1\n', r"roles"),
+    ],
+)
+def test_bad_security_files_name_the_file_and_the_key(tmp_path, text, match):
+    from swarm.protocol import security
+
+    path = tmp_path / "sec.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        security.load(path)
+
+
+def test_bad_host_files_name_the_file_and_the_key(tmp_path):
+    from swarm.run.launcher import load_host_config
+
+    path = tmp_path / "host.toml"
+    path.write_text("dashboard_port = 80.5\n")
+    with pytest.raises(ValueError, match=r"host.toml: Expected `int`, got `float`"):
+        load_host_config(path)
+    path.write_text('hal = "lego"\n')
+    with pytest.raises(ValueError, match=r"host.toml: Invalid enum value 'lego' - at `\$.hal`"):
+        load_host_config(path)

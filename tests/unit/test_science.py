@@ -3,7 +3,7 @@
 equations).
 
 The hand computation below is a separate transcription of the equations in plain floats, not a
-call into swarm.behaviors; the literal values beside it were computed with it once and pin it.
+call into swarm.control; the literal values beside it were computed with it once and pin it.
 """
 
 import math

@@ -154,3 +154,14 @@ def test_no_tracker_view_no_decision():
 
     sup.judge(msgspec.structs.replace(truth, tracker=None), used)
     assert sup.task.trajectory.origin is None and sup.no_view == 1
+
+
+def test_the_task_carries_the_cage_the_scenario_makes_for_the_dashboard():
+    from swarm.scenario.config import Scenario
+    from swarm.supervisor.setup import supervisor_setup
+
+    sc = Scenario(object="torus", robots=5, controller={"robot_radius": 0.2, "offset": 0.08})
+    core = SupervisorCore(**supervisor_setup(sc))
+    assert core.task.cage_radius == pytest.approx(sc.cage().radius)
+    assert core.task.cage_radius != pytest.approx(Scenario(object="torus").cage().radius)
+    assert core.robot_radius == 0.2
