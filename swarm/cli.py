@@ -318,14 +318,14 @@ def _experiment(args: argparse.Namespace) -> int:
         out = Path(args.out or Path("results") / f"sweep-{parameter}")
     elif args.which == "sweeps":  # every sweep under --out at a glance
         from swarm.control.params import ControllerParams
-        from swarm.run.results import sweeps_summary
+        from swarm.run.tables import sweeps_summary
 
         table = sweeps_summary(out, ControllerParams().as_dict())
         (out / "sweeps.md").write_text(table)
         print(table)
         return 0
     elif args.doc:  # report --doc FILE: FILE's results tables made again from their files
-        from swarm.run.results import doc_table_blocks, refresh_doc_tables
+        from swarm.run.tables import doc_table_blocks, refresh_doc_tables
 
         doc = Path(args.doc)
         doc.write_text(refresh_doc_tables(doc.read_text(), Path.cwd()))

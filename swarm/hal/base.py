@@ -9,27 +9,8 @@ never sleeps by itself and runs unchanged in real time or in lockstep.
 from __future__ import annotations
 
 import abc
-import math
-from dataclasses import dataclass
 
-from swarm.protocol.messages import SensorFrame
-
-
-@dataclass(frozen=True)
-class MotorLimits:
-    v_max: float = 0.3
-    w_max: float = 2.9
-
-    def saturate(self, v: float, w: float) -> tuple[float, float]:
-        """Scale (v, ω) together into the limits; non-finite input becomes a stop."""
-        if not (math.isfinite(v) and math.isfinite(w)):
-            return 0.0, 0.0
-        scale = min(
-            1.0,
-            self.v_max / abs(v) if abs(v) > self.v_max else 1.0,
-            self.w_max / abs(w) if abs(w) > self.w_max else 1.0,
-        )
-        return v * scale, w * scale
+from swarm.protocol.messages import MotorLimits, SensorFrame
 
 
 class RobotHAL(abc.ABC):

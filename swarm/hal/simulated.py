@@ -12,9 +12,9 @@ import queue
 
 import zenoh
 
-from swarm.hal.base import MotorLimits, RobotHAL
+from swarm.hal.base import RobotHAL
 from swarm.protocol import bus
-from swarm.protocol.messages import MotorCommand, SensorFrame, encode
+from swarm.protocol.messages import MotorCommand, MotorLimits, SensorFrame, encode
 
 log = logging.getLogger("swarm.hal.simulated")
 

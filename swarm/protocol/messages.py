@@ -7,6 +7,8 @@ time stamp so stale and reordered ones can be ignored.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Annotated, Literal
 
 import msgspec
@@ -37,6 +39,25 @@ class Pose2D(Message, frozen=True):
 
 
 # --- HAL: robot <-> world ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MotorLimits:
+    """A robot's motor limits: what a HAL saturates every command into."""
+
+    v_max: float = 0.3
+    w_max: float = 2.9
+
+    def saturate(self, v: float, w: float) -> tuple[float, float]:
+        """Scale (v, ω) together into the limits; non-finite input becomes a stop."""
+        if not (math.isfinite(v) and math.isfinite(w)):
+            return 0.0, 0.0
+        scale = min(
+            1.0,
+            self.v_max / abs(v) if abs(v) > self.v_max else 1.0,
+            self.w_max / abs(w) if abs(w) > self.w_max else 1.0,
+        )
+        return v * scale, w * scale
 
 
 class MotorCommand(Message, frozen=True):

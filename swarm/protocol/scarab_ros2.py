@@ -20,8 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.hal.base import MotorLimits
-from swarm.protocol.messages import LaserScan, Odometry, Pose2D, Power
+from swarm.protocol.messages import LaserScan, MotorLimits, Odometry, Pose2D, Power
 from swarm.protocol.ros2 import Ros2Layout, message
 
 TWIST = "geometry_msgs/msg/Twist"

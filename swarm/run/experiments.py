@@ -3,7 +3,8 @@
 A batch is a list of `Trial`s, each a full `Scenario` run by the in-process runner (the real agent,
 world and supervisor code, in lockstep). Finished trials are appended to `results.jsonl` one run
 report per line as they complete, so an interrupted batch resumes where it stopped and loses
-nothing. Tables and figures are made from that file (`swarm/run/results.py`).
+nothing. Tables and figures are made from that file (`swarm/run/results.py`, `tables.py`,
+`figures.py`).
 """
 
 from __future__ import annotations

@@ -19,9 +19,8 @@ import time
 from dataclasses import replace
 from typing import Any
 
-from swarm.hal.base import MotorLimits
 from swarm.protocol import bus
-from swarm.protocol.messages import RobotState, Task
+from swarm.protocol.messages import MotorLimits, RobotState, Task
 from swarm.robot.agent import AgentCore
 from swarm.scenario.config import Scenario
 from swarm.sim.server import build_world, sensor_frames

@@ -10,7 +10,8 @@ import time
 import pytest
 
 from swarm.run import experiments as ex
-from swarm.run.results import sweeps_summary, table2_markdown, wilson
+from swarm.run.stats import wilson
+from swarm.run.tables import sweeps_summary, table2_markdown
 
 
 def test_wilson_interval_matches_known_values():

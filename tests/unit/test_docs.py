@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from swarm.run.results import doc_table_blocks, refresh_doc_tables
+from swarm.run.tables import doc_table_blocks, refresh_doc_tables
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]

@@ -1,0 +1,327 @@
+"""Markdown tables from a batch's rows: Table II and III in the paper's format, the ablation of
+every deviation, the sweeps; and the tables in documents, each made again from its results file
+(`refresh_doc_tables`)."""
+
+from __future__ import annotations
+
+import json
+import re
+import statistics
+from collections import defaultdict
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+from swarm.run.stats import PAPER_TABLE3, fisher_exact, paper_successes, wilson
+
+Row = dict[str, Any]
+
+ROW_ORDER = {"alone": 0, "governor": 1, "both": 2}
+ROW_NAMES = {
+    "alone": "method alone",
+    "governor": "+ governor",
+    "both": "+ governor + goal correction",
+}
+
+
+def _values(rows: Iterable[Row], key: str) -> list[Any]:
+    return [r[key] for r in rows if r.get(key) is not None]
+
+
+def _median(rows: Iterable[Row], key: str, digits: int = 1) -> str:
+    vals = _values(rows, key)
+    return f"{statistics.median(vals):.{digits}f}" if vals else "–"
+
+
+def _mean_sd(rows: Iterable[Row], key: str, digits: int = 3) -> str:
+    vals = _values(rows, key)
+    if not vals:
+        return "–"
+    sd = statistics.stdev(vals) if len(vals) > 1 else 0.0
+    return f"{statistics.fmean(vals):.{digits}f} ± {sd:.{digits}f}"
+
+
+def _max(rows: Iterable[Row], key: str, digits: int = 2) -> str:
+    vals = _values(rows, key)
+    return f"{max(vals):.{digits}f}" if vals else "–"
+
+
+def group_rows(rows: Iterable[Row], key: Callable[[Row], Any]) -> dict[Any, list[Row]]:
+    out: dict[Any, list[Row]] = defaultdict(list)
+    for r in rows:
+        out[key(r)].append(r)
+    return dict(out)
+
+
+def object_order(obj: str) -> tuple[int, str]:
+    """The paper's order: the torus, then the L, then anything else by name."""
+    return ({"torus": 0, "L": 1}.get(obj, 2), obj)
+
+
+def row_of(r: Row) -> str:
+    """A trial's supervisor row; batches from before the rows existed ran with both."""
+    return r["labels"].get("supervisor", "both")
+
+
+def _rate(rows: list[Row]) -> str:
+    k, n = sum(bool(r["success"]) for r in rows), len(rows)
+    lo, hi = wilson(k, n)
+    return f"{k}/{n} | {100 * k / n:.0f} % | {100 * lo:.0f}–{100 * hi:.0f} %"
+
+
+def _causes(rows: list[Row]) -> str:
+    """Regressions by cause, summed: no adjacent neighbour / quorum / global closure."""
+    if not any("regressions_by_cause" in r for r in rows):
+        return "–"
+    totals = [
+        sum((r.get("regressions_by_cause") or {}).get(c, 0) for r in rows)
+        for c in ("no_adjacent", "quorum", "global_closure")
+    ]
+    return " / ".join(str(t) for t in totals)
+
+
+def _cage_cells(rows: list[Row]) -> str:
+    """Regressions (median, mean; by cause), overlaps, lost, escapes and how far (max)."""
+    escaped_trials = sum(1 for r in rows if (r.get("escapes") or 0) > 0)
+    return (
+        f"{_median(rows, 'mode_regressions')} ({_mean_sd(rows, 'mode_regressions', 1)}) "
+        f"| {_causes(rows)} "
+        f"| {sum(r['overlaps'] for r in rows)} | {sum(bool(r['escaped']) for r in rows)} "
+        f"| {escaped_trials} | {_max(rows, 'max_escape')}"
+    )
+
+
+def table2_markdown(rows: list[Row]) -> str:
+    """Table II: success per object, band and supervisor row, then per team size."""
+    return (
+        table2_bands_markdown(rows)
+        + "\nPer team size (medians over the trials; times in simulated seconds from the start):"
+        + "\n\n"
+        + table2_sizes_markdown(rows)
+    )
+
+
+def table2_bands_markdown(rows: list[Row]) -> str:
+    """Table II: success per object, band (n ≤ n_max, n > n_max) and supervisor row, beside the
+    paper with Fisher's exact p."""
+    lines = [
+        "| object | band | n | supervisor | trials | success | rate | Wilson 95 % | paper "
+        "| Fisher p | t closure (s) | t success (s) | regressions: median (mean ± sd) "
+        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
+        "| trials with escapes | max escape (m) | goal corrections "
+        "| failures: final distance to goal (m, median) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    key = lambda r: (r["labels"]["object"], r["labels"]["band"], row_of(r))  # noqa: E731
+    for (obj, band, sup), group in sorted(
+        group_rows(rows, key).items(),
+        key=lambda item: (
+            object_order(item[0][0]),
+            item[0][1] != "small",
+            ROW_ORDER.get(item[0][2], 9),
+        ),
+    ):
+        ns = sorted({r["labels"]["n"] for r in group})
+        label = "n ≤ n_max" if band == "small" else "n > n_max"
+        paper = paper_successes(obj, band)
+        k = sum(bool(r["success"]) for r in group)
+        fisher = "–" if paper is None else f"{fisher_exact(k, len(group), *paper):.2g}"
+        lines.append(
+            f"| {obj} | {label} | {ns[0]}–{ns[-1]} | {ROW_NAMES.get(sup, sup)} | {len(group)} "
+            f"| {_rate(group)} "
+            f"| {'–' if paper is None else f'{100 * paper[0] / paper[1]:.0f} % of {paper[1]}'} "
+            f"| {fisher} | {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
+            f"| {_cage_cells(group)} | {sum(r.get('goal_corrections') or 0 for r in group)} "
+            f"| {_median([r for r in group if not r['success']], 'goal_distance', 2)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def table2_sizes_markdown(rows: list[Row]) -> str:
+    """Table II per team size and supervisor row."""
+    lines = [
+        "| object | n | supervisor | trials | success | rate | Wilson 95 % | t closure "
+        "| t success | regressions (median) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    key = lambda r: (r["labels"]["object"], r["labels"]["n"], row_of(r))  # noqa: E731
+    for (obj, n, sup), group in sorted(
+        group_rows(rows, key).items(),
+        key=lambda item: (object_order(item[0][0]), item[0][1], ROW_ORDER.get(item[0][2], 9)),
+    ):
+        lines.append(
+            f"| {obj} | {n} | {ROW_NAMES.get(sup, sup)} | {len(group)} | {_rate(group)} "
+            f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
+            f"| {_median(group, 'mode_regressions')} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def table3_markdown(rows: list[Row]) -> str:
+    """Table III: four robots on the torus along two trajectories, by supervisor row and closure
+    rule: errors against the time-based (nominal) reference beside those against the reference
+    as the governor held it, and the time to the goal against the nominal time."""
+    lines = [
+        "| trajectory | supervisor | closure | ċ feed-forward | trials | success | rate "
+        "| Wilson 95 % | RMSE nominal (m) | RMSE held (m) | paper 'MSE (m)' | cross-track RMS (m) "
+        "| time to goal (s) | nominal time (s) | t closure (s) | regressions: median (mean ± sd) "
+        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
+        "| trials with escapes | max escape (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+
+    def key(r: Row) -> tuple[Any, ...]:
+        lab = r["labels"]
+        return (
+            lab["trajectory"],
+            ROW_ORDER.get(row_of(r), 9),
+            row_of(r),
+            lab.get("closure", "global" if r["scenario"].get("global_closure") else "local"),
+            lab.get("feedforward", False),
+        )
+
+    for (kind, _, sup, closure, ff), group in sorted(group_rows(rows, key).items()):
+        lines.append(
+            f"| {kind} | {ROW_NAMES.get(sup, sup)} | {closure} | {'on' if ff else 'off'} "
+            f"| {len(group)} | {_rate(group)} "
+            f"| {_mean_sd(group, 'rmse_nominal')} | {_mean_sd(group, 'rmse')} "
+            f"| {PAPER_TABLE3.get(kind, '–')} | {_mean_sd(group, 'crosstrack_rms')} "
+            f"| {_median(group, 't_goal')} | {_median(group, 't_goal_nominal')} "
+            f"| {_median(group, 't_first_closure')} | {_cage_cells(group)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def ablation_markdown(rows: list[Row]) -> str:
+    """Every deviation from the paper against the defaults, per object, on the same seeds."""
+    lines = [
+        "| deviation | object | trials | success | rate | Wilson 95 % | Fisher p vs defaults "
+        "| t success (s) | regressions: median (mean ± sd) "
+        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
+        "| trials with escapes | max escape (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    groups = group_rows(rows, lambda r: (r["labels"]["deviation"], r["labels"]["object"]))
+    order = list(dict.fromkeys(r["labels"]["deviation"] for r in rows))
+    if "defaults" in order:
+        order.remove("defaults")
+        order.insert(0, "defaults")
+    for (dev, obj), group in sorted(
+        groups.items(), key=lambda item: (object_order(item[0][1]), order.index(item[0][0]))
+    ):
+        base = groups.get(("defaults", obj))
+        k = sum(bool(r["success"]) for r in group)
+        fisher = "–"
+        if base is not None and dev != "defaults":
+            kb = sum(bool(r["success"]) for r in base)
+            fisher = f"{fisher_exact(k, len(group), kb, len(base)):.2g}"
+        lines.append(
+            f"| {dev} | {obj} | {len(group)} | {_rate(group)} | {fisher} "
+            f"| {_median(group, 't_success')} | {_cage_cells(group)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def sweep_markdown(rows: list[Row], parameter: str) -> str:
+    """E3: success per parameter value, object and team size."""
+    lines = [
+        f"| {parameter} | object | n | trials | success | rate | Wilson 95 % | t closure "
+        "| t success | regressions | overlap ticks |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    key = lambda r: (str(r["labels"][parameter]), r["labels"]["object"], r["labels"]["n"])  # noqa: E731
+    for (value, obj, n), group in sorted(group_rows(rows, key).items()):
+        lines.append(
+            f"| {value} | {obj} | {n} | {len(group)} | {_rate(group)} "
+            f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
+            f"| {_mean_sd(group, 'mode_regressions', 1)} | {sum(r['overlaps'] for r in group)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def sweeps_summary(folder: Path, defaults: dict[str, Any]) -> str:
+    """E3 at a glance: one row per value of every sweep under FOLDER (`sweep-*/results.jsonl`),
+    pooled over its cells, marking the value `defaults` (the controller's) holds."""
+    lines = [
+        "| parameter | value | success | mean regressions per trial | median t success (s) "
+        "| overlap ticks | default |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for path in sorted(folder.glob("sweep-*/results.jsonl")):
+        parameter = path.parent.name.removeprefix("sweep-")
+        rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        values = list(dict.fromkeys(r["labels"][parameter] for r in rows))  # in run order
+        for value in values:
+            group = [r for r in rows if r["labels"][parameter] == value]
+            wins = sum(bool(r["success"]) for r in group)
+            regressions = statistics.fmean(r["mode_regressions"] or 0 for r in group)
+            default = "yes" if defaults.get(parameter) == value else ""
+            lines.append(
+                f"| `{parameter}` | {value} | {wins}/{len(group)} | {regressions:.1f} "
+                f"| {_median(group, 't_success')} | {sum(r['overlaps'] for r in group)} "
+                f"| {default} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+# --- tables in documents -------------------------------------------------------------------------
+
+
+# A table in a Markdown document made from a results file, between these two comments:
+#   <!-- results: KIND PATH -->  ...  <!-- /results -->
+# KIND names a generator in DOC_TABLES and PATH its results file or folder (relative to the
+# repository). Refreshing the document rewrites every such block; a test checks that none
+# differs from its file.
+
+
+def _from_file(table: Callable[[list[Row]], str]) -> Callable[[Path], str]:
+    def make(path: Path) -> str:
+        from swarm.run.experiments import load_results
+
+        if not path.is_file():
+            raise ValueError(f"no results file {path}")
+        return table(load_results(path))
+
+    return make
+
+
+def _sweeps(folder: Path) -> str:
+    from swarm.control.params import ControllerParams
+
+    if not folder.is_dir():
+        raise ValueError(f"no results folder {folder}")
+    return sweeps_summary(folder, ControllerParams().as_dict())
+
+
+DOC_TABLES: dict[str, Callable[[Path], str]] = {
+    "table2": _from_file(table2_bands_markdown),
+    "table2-sizes": _from_file(table2_sizes_markdown),
+    "table3": _from_file(table3_markdown),
+    "ablation": _from_file(ablation_markdown),
+    "sweeps": _sweeps,  # PATH: a folder holding sweep-*/results.jsonl
+}
+_BLOCK = re.compile(
+    r"(<!-- results: (?P<kind>[\w-]+) (?P<path>\S+) -->\n)(?P<body>.*?)(<!-- /results -->)",
+    re.DOTALL,
+)
+
+
+def refresh_doc_tables(text: str, root: Path) -> str:
+    """`text` with every results block made again from its results file."""
+
+    def block(m: re.Match[str]) -> str:
+        kind = m["kind"]
+        if kind not in DOC_TABLES:
+            raise ValueError(f"unknown results table {kind!r}; known: {', '.join(DOC_TABLES)}")
+        try:
+            table = DOC_TABLES[kind](root / m["path"])
+        except ValueError as exc:
+            raise ValueError(f"results table {kind} {m['path']}: {exc}") from exc
+        return m[1] + "\n" + table + "\n" + m[5]
+
+    return _BLOCK.sub(block, text)
+
+
+def doc_table_blocks(text: str) -> list[tuple[str, str]]:
+    """(kind, path) of every results block in `text`."""
+    return [(m["kind"], m["path"]) for m in _BLOCK.finditer(text)]
