@@ -77,7 +77,8 @@ def _router(args: argparse.Namespace) -> int:
 
 
 def _world(args: argparse.Namespace) -> int:
-    from swarm.sim.server import WorldServer, build_world
+    from swarm.sim.floor import build_world
+    from swarm.sim.server import WorldServer
 
     configure("world", level=args.log_level)
     sc = _scenario(args)
@@ -121,7 +122,7 @@ def _world(args: argparse.Namespace) -> int:
 
 
 def _tracker(args: argparse.Namespace) -> int:
-    from swarm.sim.server import world_info
+    from swarm.sim.floor import world_info
     from swarm.sim.tracker import TrackerBridge
 
     configure("tracker", level=args.log_level)

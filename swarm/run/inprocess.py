@@ -23,7 +23,7 @@ from swarm.protocol import bus
 from swarm.protocol.messages import MotorLimits, RobotState, Task
 from swarm.robot.agent import AgentCore
 from swarm.scenario.config import Scenario
-from swarm.sim.server import build_world, sensor_frames
+from swarm.sim.floor import build_world, sensor_frames
 from swarm.supervisor.core import SupervisorCore
 from swarm.supervisor.setup import supervisor_setup
 

@@ -1,2 +1,3 @@
-"""The simulated floor: pymunk physics (`physics`), the overhead tracker (`tracker`), the world
-server process that steps them (`server`) and its ROS 2 face (`ros2_face`)."""
+"""The simulated floor: pymunk physics (`physics`), the world a scenario makes and each robot's
+sensor frames (`floor`), the overhead tracker bridge (`tracker`), the world server process that
+steps them (`server`) and its ROS 2 face (`ros2_face`)."""

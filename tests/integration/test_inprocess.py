@@ -92,7 +92,7 @@ def test_swarm_run_writes_report_and_trace(tmp_path):
 
 
 def test_laser_off_sends_no_scans():
-    from swarm.sim.server import build_world, sensor_frames
+    from swarm.sim.floor import build_world, sensor_frames
 
     world, spawn = build_world(Scenario(robots=2, laser=False))
     assert world.config.sensors.laser is False
