@@ -12,7 +12,7 @@ import math
 import threading
 import time
 from collections import deque
-from typing import Literal, cast
+from typing import Any, Literal, cast
 
 import msgspec
 import numpy as np
@@ -26,6 +26,8 @@ from swarm.control.trajectory import path_points, reference
 from swarm.protocol import bus
 from swarm.protocol.messages import (
     LauncherCommand,
+    ReplayControl,
+    ReplayPosition,
     RobotState,
     SupervisorControl,
     Task,
@@ -117,6 +119,10 @@ class Dashboard:
         self._state_inbox = bus.Inbox(RobotState, "dashboard")
         self._task_inbox = bus.Inbox(Task, "dashboard")
         self._status_inbox = bus.Inbox(TaskStatus, "dashboard")
+        self._replay_inbox = bus.Inbox(ReplayPosition, "dashboard")
+        self.replay: ReplayPosition | None = None  # a replay's position, when one plays this run
+        self.replay_at = 0.0
+        self._synced_task = False  # the trajectory controls took the first task's values
         self._robots: viser.BatchedMeshHandle | None = None
         self._robot_count = -1
         self._build_scene()
@@ -126,6 +132,7 @@ class Dashboard:
             session.declare_subscriber(keys.all_states, self._on_state),
             session.declare_subscriber(keys.task, self._on_task),
             session.declare_subscriber(keys.status, self._on_status),
+            session.declare_subscriber(keys.replay_position, self._on_replay),
         ]
 
     # --- bus ---------------------------------------------------------------------------------
@@ -164,6 +171,23 @@ class Dashboard:
                 self.status, self.status_at = status, time.monotonic()
                 if status.tracking_error is not None:
                     self.errors.append((status.stamp, status.tracking_error))
+
+    def _on_replay(self, sample: zenoh.Sample) -> None:
+        pos = self._replay_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+        if pos is not None:
+            with self._lock:
+                if self.replay is not None and pos.t < self.replay.t - 0.5:
+                    self.path.clear()  # scrubbed back: the object's path starts again
+                    self.errors.clear()
+                self.replay, self.replay_at = pos, time.monotonic()
+
+    def send_replay(
+        self, action: Literal["pause", "play", "step", "seek"], t: float | None = None
+    ) -> None:
+        """An order to the replay of this run (pause, play, one tick, go to `t` s)."""
+        self._seq += 1
+        command = ReplayControl(seq=self._seq, action=action, t=t)
+        self.session.put(self.keys.replay_control, encode(command))
 
     def _fetch(self) -> None:
         """Ask the world for its description and the supervisor for the task (late start)."""
@@ -372,6 +396,7 @@ class Dashboard:
             self.resume_button.on_click(lambda _: self.send_control("resume"))
             self.estop_button.on_click(lambda _: self.send_control("abort"))
         with g.add_folder("Trajectory"):
+            self.in_force = g.add_markdown("**In force:** –")
             self.kind = g.add_dropdown(
                 "Kind", ("waypoint", "linear", "sinusoidal"), initial_value="linear"
             )
@@ -397,6 +422,27 @@ class Dashboard:
             self.show_links = g.add_checkbox("Show i+/i- links", initial_value=True)
             self.robot_pick = g.add_dropdown("Details of", ("-",), initial_value="-")
             self.robot_details = g.add_markdown("")
+        with g.add_folder("Replay") as self.replay_folder:
+            self.replay_md = g.add_markdown("")
+            self.replay_time = g.add_slider(
+                "Time (s)", min=0.0, max=1.0, step=0.1, initial_value=0.0
+            )
+            self.replay_play = g.add_button("Pause")
+            self.replay_step = g.add_button("Step one tick")
+
+            @self.replay_time.on_update
+            def _(event: viser.GuiEvent) -> None:
+                if event.client is not None:  # the viewer moved it, not the position update
+                    self.send_replay("seek", float(self.replay_time.value))
+
+            @self.replay_play.on_click
+            def _(_: viser.GuiEvent) -> None:
+                with self._lock:
+                    playing = self.replay is not None and self.replay.playing
+                self.send_replay("pause" if playing else "play")
+
+            self.replay_step.on_click(lambda _: self.send_replay("step"))
+        self.replay_folder.visible = False
         with g.add_folder("Status"):
             self.status_md = g.add_markdown("waiting for the swarm…")
             self.legend = g.add_markdown(
@@ -442,8 +488,49 @@ class Dashboard:
             amplitude=self.amplitude.value,
         )
 
+    def _update_task_panel(self, task: Task | None) -> None:
+        """What the swarm is running now; the controls start from it (once)."""
+        if task is None:
+            return
+        tr = task.trajectory
+        held = " (held)" if tr.held_since is not None else ""
+        text = f"**In force:** {tr.kind}{held}, {tr.speed:.2f} m/s"
+        if tr.kind == "waypoint" and tr.goal is not None:
+            text += f", goal ({tr.goal[0]:.2f}, {tr.goal[1]:.2f})"
+        elif tr.kind in ("linear", "sinusoidal"):
+            text += f", {tr.length:.1f} m at {math.degrees(tr.heading):.0f}°"
+            if tr.kind == "sinusoidal":
+                text += f", amplitude {tr.amplitude:.2f} m"
+        text += f" · flag {task.flag}"
+        self.in_force.content = text
+        if not self._synced_task and tr.kind in self.kind.options:
+            self._synced_task = True
+            _set(self.kind, tr.kind)
+            _set(self.speed, min(max(tr.speed, self.speed.min), self.speed.max))
+            if tr.kind != "waypoint":
+                _set(self.length, min(max(tr.length, self.length.min), self.length.max))
+                _set(self.heading, round(math.degrees(tr.heading) / 5) * 5)
+                _set(self.amplitude, min(max(tr.amplitude, 0.0), self.amplitude.max))
+
+    def _update_replay_panel(self, pos: ReplayPosition | None, fresh: bool) -> None:
+        self.replay_folder.visible = pos is not None and fresh
+        if pos is None or not fresh:
+            return
+        if self.replay_time.max != max(pos.duration, 0.1):
+            self.replay_time.max = max(pos.duration, 0.1)
+        _set(self.replay_time, round(min(pos.t, pos.duration), 1))
+        self.replay_play.label = "Pause" if pos.playing else "Play"
+        state = "playing" if pos.playing else "paused"
+        self.replay_md.content = (
+            f"**Replay** {state} at {pos.t:.1f} of {pos.duration:.1f} s ({pos.speed:g}×)"
+        )
+
     def _update_panels(self) -> None:
         now = time.monotonic()
+        with self._lock:
+            task, replay, replay_fresh = self.task, self.replay, now - self.replay_at < STALE_S
+        self._update_task_panel(task)
+        self._update_replay_panel(replay, replay_fresh)
         with self._lock:
             status, truth = self.status, self.truth
             world_ok = truth is not None and now - self.truth_at < STALE_S
@@ -520,3 +607,8 @@ class Dashboard:
                 except Exception as exc:
                     log.debug("undeclare failed: %s", exc)
             self.server.stop()
+
+
+def _set(handle: Any, value: Any) -> None:
+    """Set a GUI input from the server (viser's setter, which its type hints do not show)."""
+    handle.value = value

@@ -7,6 +7,7 @@ import json
 import logging
 import signal
 import sys
+import time
 import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -200,6 +201,25 @@ def _supervisor(args: argparse.Namespace) -> int:
     return 0
 
 
+def _record(args: argparse.Namespace) -> int:
+    from swarm.record.recorder import Recorder
+
+    configure("record", level=args.log_level)
+    with bus.role_session(args.connect, "record") as (session, stop):
+        Recorder(session, bus.Keys(args.run), Path(args.out)).run(stop)
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from swarm.record.replay import replay
+
+    configure("replay", level=args.log_level)
+    with bus.role_session(args.connect, "replay") as (session, stop):
+        return replay(
+            session, Path(args.bag), args.run, args.speed, args.start, stop, not args.stay
+        )
+
+
 def _dashboard(args: argparse.Namespace) -> int:
     from dashboard.app import Dashboard
 
@@ -216,7 +236,28 @@ def _run(args: argparse.Namespace) -> int:
     configure("run", level=args.log_level)
     sc = replace(_scenario(args), clock="lockstep")
     sc.check_team()
-    results, trace = run_inprocess(sc, trace=bool(args.trace), scans=not args.no_laser)
+    writer = None
+    if args.record:
+        from swarm.protocol.messages import encode
+        from swarm.record.bag import BagWriter
+        from swarm.sim.floor import world_info
+
+        writer = BagWriter(Path(args.record), "run", sc.params().robot_radius)
+        start_ns = time.time_ns()
+        record = writer.record
+        info = world_info(sc.shape(), sc.params().robot_radius, "lockstep", sc.seed)
+        record(bus.Keys("run").world_info, start_ns, encode(info))
+
+        def tap(key: str, stamp: float, payload: bytes) -> None:  # log time: start + run time
+            record(key, start_ns + round(stamp * 1e9), payload)
+
+    try:
+        results, trace = run_inprocess(
+            sc, trace=bool(args.trace), scans=not args.no_laser, tap=tap if writer else None
+        )
+    finally:
+        if writer is not None:
+            writer.close()
     if args.report:
         write_report(Path(args.report), sc, results)
     if args.trace and trace is not None:
@@ -473,6 +514,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=8080)
     p.set_defaults(handler=_dashboard)
 
+    p = sub.add_parser("record", help="record a run into a rosbag2 bag (MCAP) as it goes")
+    _common(p, scenario=False)
+    p.add_argument("--out", required=True, help="the bag's folder (must not exist)")
+    p.set_defaults(handler=_record)
+
+    p = sub.add_parser("replay", help="play a recorded bag onto the bus, for the dashboard")
+    p.add_argument("--connect", default=bus.DEFAULT_ENDPOINT, help="router endpoint")
+    p.add_argument("--run", help="publish under this run id (default: the recording's)")
+    p.add_argument("--log-level", default="INFO")
+    p.add_argument("bag", help="a bag folder written by swarm up, swarm run or swarm record")
+    p.add_argument("--speed", type=float, default=1.0, help="times the recorded pace (0: at once)")
+    p.add_argument("--from", dest="start", type=float, default=0.0, help="start at T s into it")
+    p.add_argument(
+        "--stay", action="store_true", help="at the end, wait for orders (scrub back) until Ctrl-C"
+    )
+    p.set_defaults(handler=_replay)
+
     p = sub.add_parser(
         "run", help="run one scenario in this process (lockstep, no Zenoh): the experiments' runner"
     )
@@ -480,6 +538,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report", help="write the run report (JSON) here")
     p.add_argument("--trace", help="write the per-tick trace (JSON) here")
     p.add_argument("--no-laser", action="store_true", help="skip the laser (unused by the caging)")
+    p.add_argument("--record", metavar="DIR", help="write the run as a rosbag2 bag (MCAP) here")
     p.set_defaults(handler=_run)
 
     p = sub.add_parser("experiment", help="run the paper's experiments (E1-E3) as batches")
@@ -534,6 +593,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--port", type=int, help="router port (default: a free one)")
     p.add_argument("--no-dashboard", action="store_true")
+    p.add_argument(
+        "--no-record", action="store_true", help="do not record the run (default: RUNS/RUN/bag)"
+    )
     p.add_argument("--dashboard-port", type=int, default=8080)
     p.add_argument(
         "--wait-start",

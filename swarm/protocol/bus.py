@@ -241,6 +241,15 @@ class Keys:
         return f"{self.root}/status"
 
     @property
+    def replay_control(self) -> str:
+        """A viewer's orders to `swarm replay` (never recorded: a replay of a replay stays one)."""
+        return f"{self.root}/replay/control"
+
+    @property
+    def replay_position(self) -> str:
+        return f"{self.root}/replay/position"
+
+    @property
     def supervisor_control(self) -> str:
         return f"{self.root}/supervisor/control"
 

@@ -318,3 +318,21 @@ def encode(message: Struct) -> bytes:
 def decoder(kind: type) -> msgspec.msgpack.Decoder:
     """A reusable validating decoder for one message type."""
     return msgspec.msgpack.Decoder(kind)
+
+
+class ReplayControl(Message, frozen=True):
+    """A viewer's order to `swarm replay`: pause, play, one tick forward, or go to `t` seconds
+    into the recording."""
+
+    seq: Count
+    action: Literal["pause", "play", "step", "seek"]
+    t: Annotated[float, Meta(ge=0.0, le=1e6)] | None = None
+
+
+class ReplayPosition(Message, frozen=True):
+    """Where `swarm replay` is in its recording (seconds from its start) and whether it plays."""
+
+    t: Annotated[float, Meta(ge=0.0, le=1e6)]
+    duration: Annotated[float, Meta(ge=0.0, le=1e6)]
+    playing: bool
+    speed: Annotated[float, Meta(ge=0.0, le=1000.0)] = 1.0

@@ -16,11 +16,12 @@ The order of one tick k, as in `WorldServer._run_lockstep`:
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
 from swarm.protocol import bus
-from swarm.protocol.messages import MotorLimits, RobotState, Task
+from swarm.protocol.messages import MotorCommand, MotorLimits, RobotState, Task, encode
 from swarm.robot.agent import AgentCore
 from swarm.scenario.config import Scenario
 from swarm.sim.floor import build_world, sensor_frames
@@ -40,13 +41,16 @@ def run_inprocess(
     scans: bool = True,
     max_ticks: int | None = None,
     keys: list[str] | None = None,
+    tap: Callable[[str, float, bytes], None] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
     """Run `sc` to its verdict; returns (the run report's results, the trace if asked for).
 
     `scans=False` skips the laser (the caging controller does not read it; the trajectory is
     the same). `keys` names the robots (default: `swarm up`'s r000, r001, ...): a robot's
     tracker noise is drawn from a stream keyed by its name, so a multi-process run is matched
-    only with the names it used.
+    only with the names it used. `tap` hears (key, run time, payload) of every message a
+    multi-process run would send of run "run" (truth, tasks, states, commands, frames with a
+    scan): what `swarm run --record` writes into a bag.
     """
     wall0 = time.monotonic()
     sc = replace(sc, clock="lockstep")
@@ -57,9 +61,13 @@ def run_inprocess(
         raise ValueError(f"need {sc.robots} distinct robot keys, got {names}")
     robots = {key: AgentCore(key, params) for key in names}
 
+    wire = bus.Keys("run")
+
     def announce(task: Task) -> None:  # the broadcast reaches every robot by a direct call
         for core in robots.values():
             core.accept_task(task)
+        if tap is not None:
+            tap(wire.task, world.time, encode(task))
 
     sup = SupervisorCore(**supervisor_setup(sc), trace=trace, announce=announce)
     sup.start()
@@ -78,14 +86,23 @@ def run_inprocess(
             world, with_scan=with_scan, lockstep=True, expect_from=set(), task_seq=task_seq
         )
         truth = world.truth("lockstep")
+        if tap is not None:
+            tap(wire.truth, truth.stamp, encode(truth))
+            for key, frame in frames.items():
+                if frame.scan is not None:
+                    tap(wire.sensors(key), frame.stamp, encode(frame))
         sup.judge(truth, {r.key: states[r.key] for r in truth.robots if r.key in states})
         task_seq = sup.task.seq  # in force from the next tick on
         states = {}
         for key, frame in frames.items():
             core = robots[key]
             state, command = core.step(frame, *core.task_for(frame.task_seq))
-            world.set_command(key, *(limits.saturate(*command) if command else (0.0, 0.0)))
+            v, w = limits.saturate(*command) if command else (0.0, 0.0)
+            world.set_command(key, v, w)
             states[key] = state
+            if tap is not None:
+                tap(wire.state(key), frame.stamp, encode(state))
+                tap(wire.cmd(key), frame.stamp, encode(MotorCommand(0, frame.tick, v, w)))
         for key, state in states.items():
             for other, core in robots.items():
                 if other != key:

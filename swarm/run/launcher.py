@@ -237,6 +237,17 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         sub = session.declare_subscriber(bus.Keys(run).status, status.on_sample)
         req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
         ready = session.liveliness().declare_token(bus.Keys(run).launcher_alive)
+        bag = folder / "bag"
+        if not args.no_record and not bag.exists():
+            group.start(
+                "record",
+                ["record", "--connect", endpoint, "--run", run, "--out", str(bag)],
+                env=plan.env("launcher"),
+            )
+            deadline = time.monotonic() + 10.0  # it subscribes, then opens the bag's folder
+            while not bag.exists() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            print(f"recording: {bag}", flush=True)
         if "world" in roles:
             group.start("world", world_args, env=plan.env("world"))
         if "tracker" in roles:
@@ -360,6 +371,7 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         group.stop(["supervisor"], grace=10.0)
         group.stop([n for n in group.procs if n.startswith(("agent", "dashboard"))])
         group.stop(["world", "tracker"])
+        group.stop(["record"], grace=10.0)  # it finishes the bag on SIGTERM
         if session is not None:
             bus.close_quietly(session)
         group.stop(["router"])

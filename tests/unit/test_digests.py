@@ -68,3 +68,29 @@ def run_digest(scenario: dict) -> str:
 def test_trajectory_digest(name):
     scenario, digest = SCENARIOS[name]
     assert run_digest(scenario) == digest, f"{name}: the trajectory changed"
+
+
+def test_recording_an_in_process_run_leaves_its_trajectory_as_it_was(tmp_path):
+    """`swarm run --record` taps the in-process run; the tap observes and changes nothing."""
+    from rosbags.rosbag2 import Reader
+
+    from swarm.record.bag import BagWriter
+
+    scenario, digest = SCENARIOS["torus, waypoint, 5 robots"]
+    writer = BagWriter(tmp_path / "bag", "run")
+    try:
+        results, trace = run_inprocess(
+            Scenario(**scenario),
+            trace=True,
+            scans=False,
+            tap=lambda key, t, payload: writer.record(key, round(t * 1e9), payload),
+        )
+    finally:
+        writer.close()
+    results.pop("wall_time", None)
+    blob = json.dumps([trace, results], sort_keys=True, default=str).encode()
+    assert hashlib.sha256(blob).hexdigest()[:16] == digest
+    with Reader(tmp_path / "bag") as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/tf"] == results["ticks"]
+    assert counts["/robots/r000/cmd_vel"] == results["ticks"]
