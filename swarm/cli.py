@@ -398,7 +398,14 @@ def _experiment(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGINT, interrupt)
     try:
-        rows = ex.run_batch(trials, out, args.workers, progress=not args.no_progress, seeds=block)
+        rows = ex.run_batch(
+            trials,
+            out,
+            args.workers,
+            progress=not args.no_progress,
+            seeds=block,
+            record=args.record,
+        )
     except KeyboardInterrupt:
         print("interrupted: finished trials are kept; run the same command to resume")
         return 130
@@ -583,6 +590,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a controller parameter or a scenario key (repeatable)",
     )
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--record", action="store_true", help="record each trial run as a bag in OUT/bags/"
+    )
     p.add_argument("--log-level", default="WARNING")
     p.set_defaults(handler=_experiment)
 

@@ -15,6 +15,7 @@ import math
 import multiprocessing
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -290,13 +291,32 @@ def sweep_trials(
 # --- running -------------------------------------------------------------------------------------
 
 
-def run_trial(trial: Trial, traces: Path | None = None) -> dict[str, Any]:
-    """Run one trial in this process; its run report plus the trial's id and labels."""
+def run_trial(trial: Trial, traces: Path | None = None, bags: Path | None = None) -> dict[str, Any]:
+    """Run one trial in this process; its run report plus the trial's id and labels. With
+    `bags`, the trial is recorded as a bag in BAGS/<trial id> (docs/RECORDING.md)."""
     from swarm.run.inprocess import run_inprocess
     from swarm.supervisor.report import run_report, write_trace
 
     sc = Scenario(**trial.scenario)
-    results, trace = run_inprocess(sc, trace=trial.trace, scans=False)
+    if bags is None:
+        results, trace = run_inprocess(sc, trace=trial.trace, scans=False)
+    else:
+        from swarm.record.bag import BagWriter
+
+        bag = bags / trial.id
+        if bag.exists():  # a trial that crashed mid-run: its bag starts again
+            shutil.rmtree(bag)
+        writer = BagWriter(bag, "run", sc.params().robot_radius)
+        start_ns = time.time_ns()
+        try:
+            results, trace = run_inprocess(
+                sc,
+                trace=trial.trace,
+                scans=False,
+                tap=lambda key, t, payload: writer.record(key, start_ns + round(t * 1e9), payload),
+            )
+        finally:
+            writer.close()
     if trace is not None and traces is not None:
         write_trace(traces / f"{trial.id}.json", trace)
     return {
@@ -308,12 +328,12 @@ def run_trial(trial: Trial, traces: Path | None = None) -> dict[str, Any]:
 
 
 def _guarded_trial(
-    job: tuple[Trial, Path | None],
+    job: tuple[Trial, Path | None, Path | None],
 ) -> tuple[Trial, dict[str, Any] | None, str]:
     """A worker's call: a crashed trial comes back as an error instead of ending the batch."""
-    trial, traces = job
+    trial, traces, bags = job
     try:
-        return trial, run_trial(trial, traces), ""
+        return trial, run_trial(trial, traces, bags), ""
     except Exception as exc:
         return trial, None, repr(exc)
 
@@ -362,8 +382,10 @@ def run_batch(
     workers: int | None = None,
     progress: bool = True,
     seeds: str | None = None,
+    record: bool = False,
 ) -> list[dict[str, Any]]:
     """Run every trial not yet in FOLDER/results.jsonl, `workers` at a time; returns all rows.
+    With `record`, each trial run now is recorded in FOLDER/bags/<trial id>.
 
     Each finished trial is appended as it completes; a second call with the same trials only
     runs what is missing (resume). Batch wall times go to FOLDER/batches.jsonl.
@@ -374,6 +396,9 @@ def run_batch(
     results = folder / "results.jsonl"
     traces = folder / "traces"
     traces.mkdir(exist_ok=True)
+    bags = folder / "bags" if record else None
+    if bags is not None:
+        bags.mkdir(exist_ok=True)
     wanted = {t.id for t in trials}
     done = {row["id"] for row in load_results(results)}
     todo = [t for t in trials if t.id not in done]
@@ -400,7 +425,7 @@ def run_batch(
         with multiprocessing.get_context("spawn").Pool(workers) as pool:
             try:
                 for trial, row, error in pool.imap_unordered(
-                    _guarded_trial, [(t, traces) for t in todo]
+                    _guarded_trial, [(t, traces, bags) for t in todo]
                 ):
                     if row is None:
                         failures += 1

@@ -239,3 +239,18 @@ def test_report_writes_one_csv_row_per_trial_of_the_table2_batch(tmp_path):
     assert float(row["t_first_closure"]) == pytest.approx(first["t_first_closure"])
     assert int(row["regressions_by_cause.quorum"]) == first["regressions_by_cause"]["quorum"]
     assert row["success"] == str(first["success"])
+
+
+@pytest.mark.timeout(240)
+def test_experiment_trials_can_be_recorded_one_bag_each(tmp_path):
+    out = tmp_path / "rec"
+    command = [
+        *(sys.executable, "-m", "swarm", "experiment", "table2", "--objects", "torus"),
+        *("--sizes", "5", "--per-band", "1", "--duration", "6", "--workers", "1"),
+        *("--rows", "alone", "--out", str(out), "--no-progress", "--record"),
+    ]
+    subprocess.run(command, capture_output=True, timeout=200, check=True)
+    rows = ex.load_results(out / "results.jsonl")
+    bags = sorted((out / "bags").iterdir())
+    assert [b.name for b in bags] == sorted(r["id"] for r in rows)
+    assert all((b / "metadata.yaml").exists() for b in bags)
