@@ -120,7 +120,16 @@ def test_three_hosts_cage_and_a_cut_host_stops_safely(hosts, tmp_path):
         procs.append(
             hosts.popen(
                 1,
-                ["-m", "tests.observer", "--connect", local, "--run", run, "--out", str(seen.path)],
+                [
+                    "-m",
+                    "tests.support.observer",
+                    "--connect",
+                    local,
+                    "--run",
+                    run,
+                    "--out",
+                    str(seen.path),
+                ],
                 tmp_path / "observer.log",
             )
         )

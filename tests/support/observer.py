@@ -1,8 +1,8 @@
 """Watch one run from inside a test host and write what it sees as JSON lines.
 
 For tests whose own process cannot reach the run's router (a router inside a network namespace):
-`python -m tests.observer --connect EP --run RUN --out FILE`, started in that namespace, writes
-every status, and four times a second each robot's true (x, y, v, w) and newest state seq.
+`python -m tests.support.observer --connect EP --run RUN --out FILE`, started in that namespace,
+writes every status, and four times a second each robot's true (x, y, v, w) and newest state seq.
 """
 
 from __future__ import annotations
