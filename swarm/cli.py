@@ -74,7 +74,7 @@ def _params(args: argparse.Namespace) -> int:
 
 def _router(args: argparse.Namespace) -> int:
     configure("router", level=args.log_level)
-    return bus.run_router(args.listen or [bus.DEFAULT_ENDPOINT], args.peer or None)
+    return bus.run_router(args.listen or None, args.peer or None, args.config)
 
 
 def _world(args: argparse.Namespace) -> int:
@@ -441,6 +441,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--listen", action="append", help=f"endpoint (repeatable; {bus.DEFAULT_ENDPOINT})"
     )
     p.add_argument("--peer", action="append", help="another host's router to connect to")
+    p.add_argument(
+        "--config",
+        help="a Zenoh router config file (json5) to start from (default $ZENOH_ROUTER_CONFIG_URI);"
+        " --listen and --peer go over it",
+    )
     p.add_argument("--log-level", default="INFO")
     p.set_defaults(handler=_router)
 

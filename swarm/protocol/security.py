@@ -12,7 +12,8 @@ root_ca = "ca.pem"        # clients: the CA that signed the router's certificate
 certificate = "router.pem"
 private_key = "router-key.pem"
 dictionary = "users.txt"  # user:password lines
-[router.roles]            # user → role: supervisor, world, dashboard, launcher, monitor, robot
+[router.roles]            # user → role: supervisor, world, dashboard, launcher, monitor, robot,
+                          # router (another host's router, linked to this one)
 supervisor = "supervisor"
 r01 = "robot"             # a robot may publish only under its own key: swarm/*/robot/r01/**
 ```
@@ -33,7 +34,7 @@ from typing import Any
 import msgspec
 
 ENV = "SWARM_SECURITY"
-ROLES = ("supervisor", "world", "tracker", "dashboard", "launcher", "monitor", "robot")
+ROLES = ("supervisor", "world", "tracker", "dashboard", "launcher", "monitor", "robot", "router")
 PUBLISH = ["put", "delete", "liveliness_token", "declare_queryable", "reply"]
 LISTEN = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query"]
 EVERY = [*PUBLISH, *LISTEN]
@@ -59,6 +60,9 @@ ROLE_RIGHTS: dict[str, list[tuple[list[str], list[str]]]] = {
     # A robot publishes under its own key, and answers task queries (late joiners, a restarted
     # supervisor) without being able to broadcast a task.
     "robot": [(PUBLISH, ["swarm/*/robot/{key}/**", *ROS_ROBOT]), (ANSWER, ["swarm/*/task"])],
+    # Another host's router: it relays what its own ACL let in (each router checks its own
+    # clients), so a router trusts the routers it is linked with by their credentials.
+    "router": [(EVERY, ["**"])],
 }
 
 

@@ -126,3 +126,10 @@ def test_the_start_up_table_is_its_benchmark_file():
         assert row in text, row
     saved = medians["0c86420"]["peak_rss_mb"] - medians["this checkout"]["peak_rss_mb"]
     assert f"with {saved:.0f} MB less" in text
+
+
+def test_the_lease_table_is_its_measurement_file():
+    measured = json.loads((ROOT / "docs/results/lease-2026-12-15.json").read_text())
+    text = (ROOT / "docs" / "DEPLOYMENT.md").read_text()
+    assert f"| {measured['10000']['median_s']:.2f} s |" in text
+    assert f"| {measured['1500']['median_s']:.2f} s |" in text
