@@ -37,6 +37,10 @@ class RobotHAL(abc.ABC):
         """Zero velocity now."""
         self.set_velocity(0.0, 0.0)
 
+    def rejected(self) -> dict[str, int]:
+        """Messages this HAL dropped so far, by "<type> <reason>" (none by default)."""
+        return {}
+
     @abc.abstractmethod
     def close(self) -> None:
         """Stop the motors and release the hardware."""

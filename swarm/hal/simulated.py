@@ -38,6 +38,9 @@ class SimulatedHAL(RobotHAL):
         self._sub = session.declare_subscriber(keys.sensors(key), self._on_frame)
         self._token = session.liveliness().declare_token(keys.alive(key))
 
+    def rejected(self) -> dict[str, int]:
+        return dict(self.inbox.rejected)
+
     def _on_frame(self, sample: zenoh.Sample) -> None:
         frame = self.inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if frame is None:

@@ -141,6 +141,8 @@ class RobotState(Message, frozen=True):
     # How often this robot has left TRANSPORT since its task began, by cause (REGRESSION_CAUSES
     # in swarm/control/): counters, so a lost message loses nothing.
     regressions: dict[Literal["global_closure", "no_adjacent", "quorum"], Count] = {}
+    # The robot's process: the messages it dropped so far, by "<type> <reason>" (totals).
+    rejected: dict[str, Count] = {}
 
 
 # --- Supervisor --------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 import zenoh
 
@@ -354,6 +355,12 @@ class Agent:
                 log.exception("control step failed at tick %d; motors stopped", frame.tick)
                 self.hal.stop()
 
+    def rejected(self) -> dict[str, int]:
+        """What this robot's process dropped so far: its inboxes' and its HAL's counts."""
+        counts = self.state_inbox.rejected + self.task_inbox.rejected
+        counts.update(self.hal.rejected())
+        return dict(counts)
+
     def step(self, frame: SensorFrame) -> None:
         """One control period: Fig. 3 (sense → decide → act → tell)."""
         t0 = time.thread_time()
@@ -362,6 +369,9 @@ class Agent:
                 self._await_lockstep_inputs(frame)
             task, cage = self.core.task_for(frame.task_seq if frame.lockstep else 0)
             state, command = self.core.step(frame, task, cage)
+        dropped = self.rejected()
+        if dropped:  # the report counts every process's drops (the supervisor adds them up)
+            state = msgspec.structs.replace(state, rejected=dropped)
         t1 = time.thread_time()
         if self.state_cells:
             self._publish_by_cell(state, frame.lockstep)

@@ -208,7 +208,18 @@ class Supervisor:
                 self.truth_inbox.rejected + self.state_inbox.rejected + self.control_inbox.rejected
             ),
             "world_rejected": dict(world),
+            "robots_rejected": self.robots_rejected(),
         }
+
+    def robots_rejected(self) -> dict[str, int]:
+        """Every robot process's drops, added up from their newest states (counts are totals)."""
+        total: Counter[str] = Counter()
+        with self._lock:
+            newest = {k: h[-1] for k, h in self._history.items() if h}
+            newest.update(self.states)
+            for state in newest.values():
+                total.update(state.rejected)
+        return dict(total)
 
     # --- loop --------------------------------------------------------------------------------
 

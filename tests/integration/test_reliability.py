@@ -92,6 +92,10 @@ def test_fuzzing_every_key_changes_nothing(swarm, procs, router):
         "SupervisorAck invalid",
     ):
         assert rejected.get(what, 0) > 0, (what, rejected)
+    # ... and the robots' own drops reach the report too, added up from their states.
+    robots = data["robots_rejected"]
+    for kind in ("SensorFrame", "RobotState", "Task"):
+        assert any(k.startswith(f"{kind} ") and n > 0 for k, n in robots.items()), (kind, robots)
     agent_log = procs.log("agent-r01")
     for pattern in (
         r"dropped SensorFrame on \S+/robot/r01/sensors \((malformed|invalid|stale)",
