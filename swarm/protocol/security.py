@@ -73,6 +73,9 @@ class RouterSecurity(msgspec.Struct, forbid_unknown_fields=True):
     private_key: str
     dictionary: str | None = None
     roles: dict[str, str] = {}
+    # Routers linked with routers on other hosts: both ends show their certificate (mutual TLS),
+    # which is how the ACL knows a linked router (by its certificate's common name, = its user).
+    mutual_tls: bool = False
 
 
 class SecurityFile(msgspec.Struct, forbid_unknown_fields=True):
@@ -127,6 +130,12 @@ def apply(cfg: dict[str, Any], security: dict[str, Any] | None) -> dict[str, Any
             "listen_private_key": router["private_key"],
             **({"root_ca_certificate": security["root_ca"]} if "root_ca" in security else {}),
         }
+        if router.get("mutual_tls"):
+            link["tls"] |= {
+                "connect_certificate": router["certificate"],
+                "connect_private_key": router["private_key"],
+                "enable_mtls": True,
+            }
         transport["auth"] = {"usrpwd": {"dictionary_file": router["dictionary"]}}
         if "user" in security:  # how this router presents itself to the routers it connects to
             transport["auth"]["usrpwd"].update(user=security["user"], password=security["password"])
@@ -157,7 +166,9 @@ def access_control(roles: dict[str, str]) -> dict[str, Any]:
             "key_exprs": ["**"],
         },
     ]
-    subjects: list[dict[str, Any]] = [{"id": "everyone", "usernames": sorted(roles)}]
+    subjects: list[dict[str, Any]] = [
+        {"id": "everyone", "usernames": sorted(u for u, r in roles.items() if r != "router")}
+    ]
     policies: list[dict[str, Any]] = [
         {"id": "everyone", "rules": ["listen", "receive"], "subjects": ["everyone"]}
     ]
@@ -169,13 +180,15 @@ def access_control(roles: dict[str, str]) -> dict[str, Any]:
                 {
                     "id": ids[-1],
                     "permission": "allow",
-                    "flows": ["ingress"],
+                    "flows": ["ingress", "egress"] if role == "router" else ["ingress"],
                     "messages": messages,
                     "key_exprs": [k.format(key=user) for k in keys],
                 }
             )
         if ids:
-            subjects.append({"id": f"user-{user}", "usernames": [user]})
+            # A linked router carries no user name on its link: it is known by its certificate.
+            who = "cert_common_names" if role == "router" else "usernames"
+            subjects.append({"id": f"user-{user}", who: [user]})
             policies.append({"id": f"user-{user}", "rules": ids, "subjects": [f"user-{user}"]})
     return {
         "enabled": True,

@@ -74,7 +74,9 @@ class Hosts:
     def address(self, host: int) -> str:
         return f"10.77.{host}.{host}"
 
-    def popen(self, host: int, argv: list[str], log: Path) -> subprocess.Popen[bytes]:
+    def popen(
+        self, host: int, argv: list[str], log: Path, env: dict[str, str] | None = None
+    ) -> subprocess.Popen[bytes]:
         """`python ARGV` inside host `host` (1-based); `ip netns exec` execs, so the PID is
         python's and stopping it by PID stops the process itself."""
         out = open(log, "ab")
@@ -85,6 +87,7 @@ class Hosts:
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
                 cwd=Path(__file__).resolve().parents[2],
+                env={**os.environ, **env} if env else None,
             )
         finally:
             out.close()
