@@ -4,10 +4,10 @@ authentication and the role ACL of swarm/protocol/security.py on every router.
 
     python -m swarm.run.lab_configs deploy/lab/zenoh      # write them again
 
-The files are made here from one description of the lab (`LAB`), so the ACL in them is the one
-the tests exercise, and `tests/unit/test_bus_config.py` fails if a file differs from what this
-module makes. Certificates and the user dictionary are the lab's own: the paths below are where
-the files expect them (`/etc/swarm/`).
+The files are made here from one description of the lab (`OPERATOR`, `ROBOTS`, `USERS`), so the
+ACL in them is the one the tests exercise, and `tests/unit/test_bus_config.py` fails if a file
+differs from what this module makes. Certificates and the user dictionary are the lab's own:
+the paths below are where the files expect them (`/etc/swarm/`).
 """
 
 from __future__ import annotations
