@@ -104,6 +104,10 @@ class ControllerParams:
     endgame_gain: float = 0.1  # k (1/s)
     endgame_limit: float = 0.5  # λ
     endgame_deadband: float = 0.5
+    # Deviation (named, off by default): once the path is done, a robot whose view of the object
+    # lies farther than `endgame_recapture` r_cage from its own centre (the object has left the
+    # ring) moves its centre onto the object; the end-game then carries it back to the goal.
+    endgame_recapture: float | None = None
     # Robustness measure (named, on by default, reported): keep u from closing on a neighbour
     # nearer than r_i + r_j + contact_guard_distance. Eqs 12-13 alone let a robot squeezed between
     # a leader and a follower push into the follower (+1/(d²-D²) outweighs -1/(d⁴-D⁴)).
@@ -147,6 +151,15 @@ class ControllerParams:
         if not (math.isfinite(self.quorum_hysteresis) and self.quorum_hysteresis >= 0):
             raise ValueError(
                 f"ControllerParams.quorum_hysteresis must be >= 0, got {self.quorum_hysteresis}"
+            )
+        if self.endgame_recapture is not None and not (
+            isinstance(self.endgame_recapture, int | float)
+            and math.isfinite(self.endgame_recapture)
+            and self.endgame_recapture > 0
+        ):
+            raise ValueError(
+                "ControllerParams.endgame_recapture must be None or a finite number > 0 (a "
+                f"fraction of r_cage), got {self.endgame_recapture}"
             )
         for name in ("gain_orbit_transport", "gain_orbit_hold"):
             value = getattr(self, name)

@@ -132,14 +132,20 @@ class LocalReference:
 
     def _integrate(self, goal: Array, dt: float, cage: Cage) -> None:
         p = self.params
-        error = goal - self._view()
+        view = self._view()
+        if p.endgame_recapture is not None:
+            away = float(np.hypot(*(view - goal - self.offset)))
+            if away > p.endgame_recapture * cage.radius:  # the object left the ring: onto it
+                self.offset = view - goal
+                return
+        error = goal - view
         if dt == 0.0 or float(np.hypot(*error)) <= p.endgame_deadband * (cage.eps + p.offset):
             return
         offset = self.offset + p.endgame_gain * dt * error
         limit = p.endgame_limit * cage.radius
         size = float(np.hypot(*offset))
-        if size > limit:
-            offset *= limit / size
+        if size > limit and size > float(np.hypot(*self.offset)):
+            offset *= max(limit, float(np.hypot(*self.offset))) / size  # grows to λ r_cage at most
         self.offset = offset
 
 

@@ -124,6 +124,7 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "local_governor=off": ({"local_governor": False}, {}),  # c(t) as broadcast
     "spacing_gain=0": ({"spacing_gain": 0.0}, {}),  # eqs 12-13 alone space the ring
     "gain_orbit_hold=off": ({"gain_orbit_hold": None}, {}),  # K_T of TRANSPORT at the goal too
+    "endgame_recapture=1": ({"endgame_recapture": 1.0}, {}),  # a switch beside the defaults
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),

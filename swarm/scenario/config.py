@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -96,7 +97,19 @@ class Scenario:
                 f"(>= {least:g}), got {self.state_cells}"
             )
 
+    def _resolved(self, what: str, make: Callable[[], Any]) -> Any:
+        """`make()` once per scenario: its shape, parameters and cage are resolved once (an
+        object file read once), however many parts of a run ask for them."""
+        cache = self.__dict__.setdefault("_resolved_parts", {})  # beside the frozen fields
+        if what not in cache:
+            cache[what] = make()
+        return cache[what]
+
     def shape(self) -> ObjectShape:
+        """The object (a named shape, or an object file read once)."""
+        return self._resolved("shape", self._make_shape)
+
+    def _make_shape(self) -> ObjectShape:
         make = NAMED.get(self.object)
         shape = make() if make is not None else load_object(Path(self.object))
         if self.object_mass is not None:
@@ -108,6 +121,9 @@ class Scenario:
     def params(self) -> ControllerParams:
         """The controller's parameters: the scenario's overrides, and R0 from the scenario
         unless given (`workspace_radius`)."""
+        return self._resolved("params", self._make_params)
+
+    def _make_params(self) -> ControllerParams:
         params = ControllerParams.from_dict(self.controller)
         if "workspace_radius" in self.controller:
             return params
@@ -118,7 +134,10 @@ class Scenario:
         return params if r0 == params.workspace_radius else replace(params, workspace_radius=r0)
 
     def cage(self) -> Cage:
-        return self._cage(ControllerParams.from_dict(self.controller))
+        """The cage every robot computes from the task for these parameters (eqs 3, 15, 16)."""
+        return self._resolved(
+            "cage", lambda: self._cage(ControllerParams.from_dict(self.controller))
+        )
 
     def _cage(self, params: ControllerParams) -> Cage:
         s = self.shape()
