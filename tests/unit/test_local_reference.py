@@ -91,6 +91,32 @@ def test_bad_parameters_are_refused_by_name():
         ControllerParams(endgame="pid")  # type: ignore[arg-type]
 
 
+RECAPTURE = ControllerParams(endgame="integral", local_governor=False, endgame_recapture=1.0)
+
+
+def test_an_object_outside_the_ring_is_recaptured_and_carried_back():
+    """The object escaped 1.2 r_cage east of the goal: with recapture the centre goes onto it
+    (without, it stays at the goal, the offset at most λ r_cage); as the object then follows
+    the cage, the end-game carries both back to within the deadband of the goal."""
+    out = GOAL + np.array([1.2 * CAGE.radius, 0.0])
+    plain = LocalReference(ON)
+    c, _ = _run(plain, lambda t: out, 40.0, 5.0)
+    assert math.hypot(*(c - GOAL)) <= ON.endgame_limit * CAGE.radius + 1e-9
+    game = LocalReference(RECAPTURE)
+    c, _ = _run(game, lambda t: out, 40.0, 0.2)
+    assert math.hypot(*(c - out)) < 0.05  # onto the object (its filtered view)
+    held = {"c": c}
+
+    def follows(t):  # the caged object stays where the centre was a period ago
+        return held["c"]
+
+    for k in range(round(120.0 / DT)):
+        held["c"], _ = game.reference(PATH, 45.0 + k * DT, follows(0), CAGE)
+    assert math.hypot(*(held["c"] - GOAL)) < RECAPTURE.endgame_deadband * (CAGE.eps + 0.05) + 0.05
+    with pytest.raises(ValueError, match="endgame_recapture"):
+        ControllerParams(endgame_recapture=0.0)
+
+
 GOVERNED = ControllerParams(local_governor=True, endgame="off")
 
 
