@@ -331,7 +331,13 @@ class BagWriter:
         return m("visualization_msgs/msg/MarkerArray", markers=markers)
 
     def _line(
-        self, ns: str, i: int, header: Any, points: list[Any], rgba: tuple[float, ...], kind: int
+        self,
+        ns: str,
+        i: int,
+        header: Any,
+        points: list[Any],
+        rgba: tuple[float, float, float, float],
+        kind: int,
     ) -> Any:
         m = self.msg
         return m(
@@ -342,7 +348,7 @@ class BagWriter:
             type=kind,  # 4 LINE_STRIP, 5 LINE_LIST
             pose=m("geometry_msgs/msg/Pose", orientation=m.yaw(0.0)),
             scale=m("geometry_msgs/msg/Vector3", x=0.02),
-            color=m.colour(rgba),  # type: ignore[arg-type]
+            color=m.colour(rgba),
             points=points,
         )
 
