@@ -11,7 +11,7 @@ import pytest
 
 from swarm.control.modes import Mode
 from swarm.run.processes import free_port
-from tests.browser.conftest import ARTIFACTS, CHROMIUM
+from tests.browser.conftest import ARTIFACTS, CHROMIUM, open_page
 from tests.support.swarm_run import SwarmRun
 
 pytestmark = pytest.mark.timeout(240)
@@ -49,13 +49,7 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
         procs.start(
             "dashboard", "dashboard", "--connect", router, "--run", run_id, "--port", str(port)
         )
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
-        for _ in range(50):
-            try:
-                page.goto(f"http://127.0.0.1:{port}")
-                break
-            except Exception:
-                time.sleep(0.2)
+        page = open_page(browser, port)
         page.get_by_text("robots alive: 4").wait_for(timeout=30_000)
         page.wait_for_timeout(1500)
         shot = page.screenshot()

@@ -18,7 +18,7 @@ import zenoh
 from swarm.protocol import bus
 from swarm.protocol.messages import WorldTruth
 from swarm.run.processes import free_port
-from tests.browser.conftest import ARTIFACTS
+from tests.browser.conftest import ARTIFACTS, open_page
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -62,13 +62,7 @@ def test_a_scrubbed_replay_moves_the_robots(procs, router, run_id, tmp_path, bro
         raise AssertionError(f"the replay did not go to {t:.1f} s (at {latest().stamp:.1f} s)")
 
     try:
-        page = browser.new_page(viewport={"width": 1280, "height": 900})
-        for _ in range(50):
-            try:
-                page.goto(f"http://127.0.0.1:{port}")
-                break
-            except Exception:
-                time.sleep(0.2)
+        page = open_page(browser, port, height=900)
         page.get_by_text("playing at").wait_for(timeout=30_000)
         label = page.locator("label", has_text="Time (s)")
         slider = page.locator(f"[id='{label.get_attribute('for')}']")

@@ -13,26 +13,15 @@ import time
 
 import pytest
 
-from tests.support import hosts as test_hosts
 from tests.support import pki
 
 pytestmark = pytest.mark.timeout(180)
 
-WHY = test_hosts.unavailable() or (None if pki.available() else "openssl is not installed")
 PORT = 7447
 LOCAL = f"tcp/127.0.0.1:{PORT}"
 USERS = {"supervisor": "supervisor", "r01": "robot", "r02": "robot"}
 ROUTERS = {"operator": 1, "router-r01": 2, "router-r02": 3}  # user (and certificate name): host
 CMD_VEL_R01 = "0/r01/cmd_vel/geometry_msgs::msg::dds_::Twist_/RIHS01_x"
-
-
-@pytest.fixture
-def hosts():
-    if WHY:
-        pytest.skip(WHY)
-    h = test_hosts.Hosts(3)
-    yield h
-    h.close()
 
 
 def write_security(d, hosts):
@@ -64,6 +53,8 @@ def write_security(d, hosts):
 
 
 def test_no_credential_and_no_robot_drives_another_robot_across_the_lab(hosts, tmp_path):
+    if not pki.available():
+        pytest.skip("openssl is not installed (the test makes its certificates with it)")
     d = tmp_path / "pki"
     d.mkdir()
     write_security(d, hosts)

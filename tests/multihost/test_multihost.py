@@ -15,22 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from tests.support import hosts as test_hosts
 from tests.support.swarm_run import toml
 
 pytestmark = pytest.mark.timeout(480)
 
-WHY = test_hosts.unavailable()
 ROUTER_PORT = 7447
-
-
-@pytest.fixture
-def hosts():
-    if WHY:
-        pytest.skip(WHY)
-    h = test_hosts.Hosts(3)
-    yield h
-    h.close()
 
 
 class Observed:
