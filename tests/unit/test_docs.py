@@ -133,3 +133,9 @@ def test_the_lease_table_is_its_measurement_file():
     text = (ROOT / "docs" / "DEPLOYMENT.md").read_text()
     assert f"| {measured['10000']['median_s']:.2f} s |" in text
     assert f"| {measured['1500']['median_s']:.2f} s |" in text
+
+
+def test_recapture_leaves_table_iii_as_the_headline_has_it():
+    """RESULTS.md says Table III with the recapture switch is the headline's, cell for cell."""
+    with_switch = (ROOT / "docs/results/table3-recapture/table.md").read_text()
+    assert with_switch == (ROOT / "docs/results/table3-headline/table.md").read_text()
