@@ -428,11 +428,8 @@ def _up(args: argparse.Namespace) -> int:
     return launch(args, sc, host)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="swarm", description=__doc__)
-    parser.add_argument("--version", action="version", version=f"swarm {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _role_commands(sub: argparse._SubParsersAction) -> None:
+    """One process per role: params, router, world, tracker, agent, supervisor, dashboard."""
     p = sub.add_parser("params", help="print the controller's default parameters as JSON")
     p.set_defaults(handler=_params)
 
@@ -526,6 +523,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=8080)
     p.set_defaults(handler=_dashboard)
 
+
+def _recording_commands(sub: argparse._SubParsersAction) -> None:
+    """Recording a live run and playing a bag back (docs/RECORDING.md)."""
     p = sub.add_parser("record", help="record a run into a rosbag2 bag (MCAP) as it goes")
     _common(p, scenario=False)
     p.add_argument("--out", required=True, help="the bag's folder (must not exist)")
@@ -543,6 +543,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(handler=_replay)
 
+
+def _run_command(sub: argparse._SubParsersAction) -> None:
+    """One scenario in this process, lockstep: the experiments' runner."""
     p = sub.add_parser(
         "run", help="run one scenario in this process (lockstep, no Zenoh): the experiments' runner"
     )
@@ -553,6 +556,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record", metavar="DIR", help="write the run as a rosbag2 bag (MCAP) here")
     p.set_defaults(handler=_run)
 
+
+def _experiment_command(sub: argparse._SubParsersAction) -> None:
+    """The paper's experiments as batches, and their reports."""
     p = sub.add_parser("experiment", help="run the paper's experiments (E1-E3) as batches")
     p.add_argument("which", choices=["table2", "table3", "ablation", "sweep", "report", "sweeps"])
     p.add_argument("--out", help="results folder (default results/<experiment>)")
@@ -601,6 +607,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-level", default="WARNING")
     p.set_defaults(handler=_experiment)
 
+
+def _up_command(sub: argparse._SubParsersAction) -> None:
+    """`swarm up`: every role of a host, stopped by PID."""
     p = sub.add_parser("up", help="launch router, world, supervisor and N agents")
     _common(p)
     p.add_argument("--report", help="write the run report (JSON) here")
@@ -639,6 +648,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ros2-config", help="the world's ROS 2 face configuration (TOML)")
     p.add_argument("--tracker-smoothing", type=float, help="tracker role: its --smoothing (s)")
     p.set_defaults(handler=_up, connect=None)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="swarm", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"swarm {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    commands = (_role_commands, _recording_commands, _run_command, _experiment_command, _up_command)
+    for add in commands:
+        add(sub)
     return parser
 
 
