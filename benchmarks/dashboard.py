@@ -17,7 +17,7 @@ from pathlib import Path
 
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import Pose2D, RobotState, RobotTruth, WorldTruth, encode
 from swarm.run.launcher import dashboard_args
 from swarm.run.processes import ProcessGroup, free_port
@@ -91,7 +91,7 @@ def main() -> None:
     dash = group.start(
         "dashboard", [*dashboard_args(endpoint, run, port), "--log-level", "WARNING"]
     )
-    session = zenoh.open(bus.client_config(endpoint))
+    session = zenoh.open(zenoh_config.client_config(endpoint))
     keys = bus.Keys(run)
     t0 = time.monotonic()
     rows = []

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.run.processes import ProcessGroup, free_port
 
 PAYLOAD = 80
@@ -47,8 +47,8 @@ def peer(
     neighbours: list[int] | None,
 ) -> int:
     """One publisher/subscriber; writes {"latencies": [...], "sent": n} to out."""
-    bus.use_client_runtime()  # the same threads as the project's clients
-    session = zenoh.open(bus.client_config(endpoint))
+    zenoh_config.use_client_runtime()  # the same threads as the project's clients
+    session = zenoh.open(zenoh_config.client_config(endpoint))
     latencies: list[float] = []
     lock = threading.Lock()
 

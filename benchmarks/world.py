@@ -23,7 +23,7 @@ from pathlib import Path
 import msgspec
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import Pose2D, RobotState, WorldTruth, encode
 from swarm.run.processes import ProcessGroup, free_port
 from swarm.scenario.shapes import torus
@@ -62,8 +62,8 @@ def responder(endpoint: str, run: str, key: str, broadcast: str = "") -> int:
 
     stop = threading.Event()
     bus.install_stop_handlers(stop)
-    bus.use_client_runtime()
-    session = zenoh.open(bus.client_config(endpoint))
+    zenoh_config.use_client_runtime()
+    session = zenoh.open(zenoh_config.client_config(endpoint))
     keys = bus.Keys(run)
     hal = SimulatedHAL(session, keys, key)
     heard: dict[str, int] = {}
@@ -169,8 +169,8 @@ def lockstep_rate(n: int, seconds: float, broadcast: bool = False) -> float:
 
 def tick_rate(endpoint: str, run: str, seconds: float) -> float:
     """The world's ticks per second over `seconds`, once it has passed tick 20."""
-    bus.use_client_runtime()
-    session = zenoh.open(bus.client_config(endpoint))
+    zenoh_config.use_client_runtime()
+    session = zenoh.open(zenoh_config.client_config(endpoint))
     dec = msgspec.msgpack.Decoder(WorldTruth)
     ticks: list[tuple[float, int]] = []
     sub = session.declare_subscriber(

@@ -23,13 +23,13 @@ from pathlib import Path
 
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import zenoh_config
 from swarm.run.processes import free_port
 
 HOLDER = """
 import sys, threading, zenoh
 from swarm.protocol import bus
-session = zenoh.open(bus.client_config(sys.argv[1]))
+session = zenoh.open(zenoh_config.client_config(sys.argv[1]))
 token = session.liveliness().declare_token(sys.argv[2])
 print("ready", flush=True)
 threading.Event().wait()
@@ -56,7 +56,7 @@ def measure(lease_ms: int) -> float | None:
     session_file.write_text(
         json.dumps({"transport": {"link": {"tx": {"lease": lease_ms, "keep_alive": 4}}}})
     )
-    env = {**os.environ, bus.SESSION_CONFIG_ENV: str(session_file)}
+    env = {**os.environ, zenoh_config.SESSION_CONFIG_ENV: str(session_file)}
     router = subprocess.Popen(
         [sys.executable, "-m", "swarm", "router", "--config", str(router_file)],
         stdout=subprocess.DEVNULL,
@@ -73,7 +73,7 @@ def measure(lease_ms: int) -> float | None:
         )
         assert holder.stdout is not None and holder.stdout.readline().strip() == b"ready"
         gone = threading.Event()
-        with zenoh.open(bus.client_config(endpoint)) as session:
+        with zenoh.open(zenoh_config.client_config(endpoint)) as session:
 
             def on_token(sample: zenoh.Sample) -> None:
                 if sample.kind == zenoh.SampleKind.DELETE:
@@ -102,7 +102,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     out = {}
-    for lease in args.lease or [10_000, bus.LEASE_MS]:
+    for lease in args.lease or [10_000, zenoh_config.LEASE_MS]:
         times = [measure(lease) for _ in range(args.rounds)]
         seen = [t for t in times if t is not None]
         median = statistics.median(seen) if seen else None

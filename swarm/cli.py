@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from swarm import __version__
 from swarm.log import configure
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 
 if TYPE_CHECKING:
     from swarm.hal.base import RobotHAL
@@ -50,7 +50,7 @@ def _common(p: argparse.ArgumentParser, scenario: bool = True, on_the_bus: bool 
     """The options every role shares; `on_the_bus=False` for commands that open no session
     (no router, run id or clock: `swarm run` is lockstep in one process)."""
     if on_the_bus:
-        p.add_argument("--connect", default=bus.DEFAULT_ENDPOINT, help="router endpoint")
+        p.add_argument("--connect", default=zenoh_config.DEFAULT_ENDPOINT, help="router endpoint")
         p.add_argument("--run", default="demo", help="run id (namespace of every key)")
     p.add_argument("--log-level", default="INFO")
     if scenario:
@@ -435,7 +435,7 @@ def _role_commands(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("router", help="run a Zenoh router")
     p.add_argument(
-        "--listen", action="append", help=f"endpoint (repeatable; {bus.DEFAULT_ENDPOINT})"
+        "--listen", action="append", help=f"endpoint (repeatable; {zenoh_config.DEFAULT_ENDPOINT})"
     )
     p.add_argument("--peer", action="append", help="another host's router to connect to")
     p.add_argument(
@@ -532,7 +532,7 @@ def _recording_commands(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_record)
 
     p = sub.add_parser("replay", help="play a recorded bag onto the bus, for the dashboard")
-    p.add_argument("--connect", default=bus.DEFAULT_ENDPOINT, help="router endpoint")
+    p.add_argument("--connect", default=zenoh_config.DEFAULT_ENDPOINT, help="router endpoint")
     p.add_argument("--run", help="publish under this run id (default: the recording's)")
     p.add_argument("--log-level", default="INFO")
     p.add_argument("bag", help="a bag folder written by swarm up, swarm run or swarm record")

@@ -4,7 +4,7 @@ import uuid
 import pytest
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.run.processes import free_port
 from tests.support.procs import Procs
 from tests.support.swarm_run import SwarmRun
@@ -37,7 +37,7 @@ def router(procs):
 
 @pytest.fixture
 def session(router):
-    s = zenoh.open(bus.client_config(router))
+    s = zenoh.open(zenoh_config.client_config(router))
     yield s
     bus.close_quietly(s)
 

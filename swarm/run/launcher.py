@@ -19,7 +19,7 @@ from typing import Any, Literal
 import msgspec
 import zenoh
 
-from swarm.protocol import bus, security
+from swarm.protocol import bus, security, zenoh_config
 from swarm.protocol.messages import LauncherCommand, TaskStatus
 from swarm.run.processes import ProcessGroup, free_port
 from swarm.scenario.config import Scenario
@@ -163,7 +163,7 @@ def host_plan(args: argparse.Namespace, sc: Scenario, host: dict[str, Any]) -> H
     listen = pick("listen", [])
     if "router" in roles and not listen:
         listen = [f"tcp/127.0.0.1:{args.port or free_port()}"]
-    connect = pick("connect", listen[0] if "router" in roles else bus.DEFAULT_ENDPOINT)
+    connect = pick("connect", listen[0] if "router" in roles else zenoh_config.DEFAULT_ENDPOINT)
     keys = pick("robot_keys", [bus.robot_key(i) for i in range(sc.robots)])
     if isinstance(keys, str):
         keys = [k.strip() for k in keys.split(",") if k.strip()]

@@ -15,7 +15,7 @@ import msgspec
 import pytest
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import WorldTruth
 from swarm.run.processes import free_port
 from tests.browser.conftest import ARTIFACTS, open_page
@@ -42,7 +42,7 @@ def test_a_scrubbed_replay_moves_the_robots(procs, router, run_id, tmp_path, bro
         with lock:
             truths.append(decoder.decode(bus.payload_of(sample)))
 
-    session = zenoh.open(bus.client_config(router))
+    session = zenoh.open(zenoh_config.client_config(router))
     sub = session.declare_subscriber(bus.Keys(run_id).truth, on_truth)
     port = free_port() + 1
     procs.start("dashboard", "dashboard", "--connect", router, "--run", run_id, "--port", str(port))

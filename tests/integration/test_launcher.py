@@ -10,7 +10,7 @@ import msgspec
 import pytest
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import LauncherCommand, SupervisorControl, WorldInfo, encode
 from swarm.run.processes import free_port
 
@@ -71,7 +71,7 @@ def test_operator_adds_removes_robots_and_swaps_the_object(tmp_path):
     session = None
     try:
         time.sleep(1.0)
-        session = zenoh.open(bus.client_config(f"tcp/127.0.0.1:{port}"))
+        session = zenoh.open(zenoh_config.client_config(f"tcp/127.0.0.1:{port}"))
         wait_until(lambda: len(alive_robots(session, keys)) == 4, 20, "four robots")
         session.put(keys.launcher_control, encode(LauncherCommand(seq=1, action="add")))
         wait_until(lambda: len(alive_robots(session, keys)) == 5, 20, "a fifth robot")

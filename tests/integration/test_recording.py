@@ -16,7 +16,7 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import RobotState
 from swarm.run.processes import free_port
 
@@ -56,7 +56,7 @@ def test_swarm_up_leaves_a_bag_that_an_independent_reader_opens(tmp_path):
         session = None
         while session is None and time.monotonic() < deadline:
             try:
-                session = zenoh.open(bus.client_config(endpoint))
+                session = zenoh.open(zenoh_config.client_config(endpoint))
             except zenoh.ZError:
                 time.sleep(0.2)
         assert session is not None, "no router"

@@ -11,7 +11,7 @@ import pytest
 import zenoh
 
 from swarm.control.modes import Mode
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import MotorCommand, SupervisorAck, encode
 from swarm.protocol.ros2 import deserialize
@@ -31,7 +31,7 @@ def test_fuzzing_every_key_changes_nothing(swarm, procs, router):
     scenario = dict(**TORUS_TO_GOAL, robots=4, clock="lockstep", duration=300.0)
     expected, _ = run_inprocess(Scenario(**{**scenario, "goal": (1.0, 0.6)}), keys=agent_keys(4))
     run = swarm(**scenario)
-    session = zenoh.open(bus.client_config(router))
+    session = zenoh.open(zenoh_config.client_config(router))
     fuzzer = Fuzzer(session, run.keys, seed=7)
     commands: list[MotorCommand] = []
     cmd_decoder = msgspec.msgpack.Decoder(MotorCommand)

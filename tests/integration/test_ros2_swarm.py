@@ -9,14 +9,14 @@ import time
 import pytest
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from tests.support.swarm_run import toml
 
 pytestmark = pytest.mark.timeout(400)
 
 
 def ros_graph(endpoint: str) -> set[str]:
-    session = zenoh.open(bus.client_config(endpoint, wait_for_router=False))
+    session = zenoh.open(zenoh_config.client_config(endpoint, wait_for_router=False))
     try:
         replies = session.liveliness().get("@ros2_lv/0/**", timeout=2.0)
         return {str(r.ok.key_expr) for r in replies if r.ok is not None}

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from swarm.protocol import bus, security
+from swarm.protocol import bus, security, zenoh_config
 from swarm.protocol import scarab_ros2 as ri
 from swarm.protocol.messages import ObjectSpec, RobotState, Task, Trajectory, encode
 from swarm.protocol.ros2 import deserialize, serialize, type_hash
@@ -112,7 +112,7 @@ def pki(tmp_path):
 
 def session_as(pki: Path, endpoint: str, user: str | None, password: str | None = None):
     """A client session with `user`'s credential (a wrong `password` if given); None: none."""
-    cfg = bus._base_config("client")
+    cfg = zenoh_config._base_config("client")
     cfg["connect"] = {"endpoints": [endpoint]}
     sec = {"root_ca": str(pki / "ca.pem")}
     if user is not None:
@@ -135,7 +135,7 @@ def test_without_a_credential_nobody_gets_in(pki, procs):
         with pytest.raises(zenoh.ZError):
             session_as(pki, endpoint, who, password)
     with pytest.raises(zenoh.ZError):  # no plain TCP either
-        plain = bus._base_config("client")
+        plain = zenoh_config._base_config("client")
         plain["connect"] = {"endpoints": [f"tcp/127.0.0.1:{port}"]}
         zenoh.open(zenoh.Config.from_json5(json.dumps(plain)))
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from swarm.hal.simulated import SimulatedHAL
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import Pose2D, WorldCommand, WorldTruth, encode
 from swarm.sim.server import DEPARTED_GRACE_S
 
@@ -93,7 +93,7 @@ def lockstep_trace(procs, router, run_id, seed: int, ticks: int = 40) -> list[tu
     start_world(procs, router, run_id, "--clock", "lockstep", "--seed", str(seed), robots=1)
     import zenoh
 
-    s = zenoh.open(bus.client_config(router))
+    s = zenoh.open(zenoh_config.client_config(router))
     keys = bus.Keys(run_id)
     hal = SimulatedHAL(s, keys, "solo")
     trace = []
@@ -281,7 +281,7 @@ def test_world_waits_for_a_router_that_is_not_there_yet(procs, run_id):
     procs.start("router", "router", "--listen", endpoint)
     import zenoh
 
-    s = zenoh.open(bus.client_config(endpoint))
+    s = zenoh.open(zenoh_config.client_config(endpoint))
     hal = SimulatedHAL(s, bus.Keys(run_id), "late")
     try:
         assert hal.wait_frame(10.0) is not None

@@ -15,21 +15,21 @@ import time
 
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 
 
 def main(argv: list[str]) -> int:
     what, endpoint, *rest = argv
     if what == "try":
         try:
-            session = zenoh.open(bus.client_config(endpoint, wait_for_router=False))
+            session = zenoh.open(zenoh_config.client_config(endpoint, wait_for_router=False))
         except zenoh.ZError as exc:
             print(f"refused: {exc}", flush=True)
             return 0
         print("connected", flush=True)
         session.close()
         return 0
-    session = zenoh.open(bus.client_config(endpoint))
+    session = zenoh.open(zenoh_config.client_config(endpoint))
     try:
         if what == "watch":
             out, keys = rest[0], rest[1:]

@@ -12,7 +12,7 @@ from typing import Any
 import msgspec
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import (
     RobotState,
     SupervisorControl,
@@ -54,7 +54,7 @@ class SwarmRun:
         self.report = folder / f"{run}-report.json"
         self.agents: dict[str, Any] = {}
         self.env: dict[str, dict[str, str]] = {}  # per role ("world", "supervisor") or robot key
-        self.session = zenoh.open(bus.client_config(router))
+        self.session = zenoh.open(zenoh_config.client_config(router))
         self.status: list[TaskStatus] = []
         self.states: list[tuple[str, RobotState]] = []
         self.state_keys: set[str] = set()

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from swarm.protocol import bus
+from swarm.protocol import zenoh_config
 from swarm.run import lab_configs
 
 LAB = Path(__file__).resolve().parents[2] / "deploy" / "lab" / "zenoh"
@@ -33,36 +33,42 @@ def router_file(tmp_path):
 
 
 def test_a_router_file_keeps_its_lease_and_endpoints_and_loses_multicast(router_file):
-    config = bus.router_config(None, None, router_file)
+    config = zenoh_config.router_config(None, None, router_file)
     assert value(config, "transport/link/tx/lease") == 10000
     assert value(config, "listen/endpoints") == ["tcp/127.0.0.1:17601"]
     assert value(config, "scouting/multicast/enabled") is False  # never on (README)
-    over = bus.router_config(["tcp/127.0.0.1:17602"], ["tcp/127.0.0.1:17603"], router_file)
+    over = zenoh_config.router_config(["tcp/127.0.0.1:17602"], ["tcp/127.0.0.1:17603"], router_file)
     assert value(over, "listen/endpoints") == ["tcp/127.0.0.1:17602"]
     assert value(over, "connect/endpoints") == ["tcp/127.0.0.1:17603"]
     assert value(over, "transport/link/tx/lease") == 10000
 
 
 def test_the_rmw_zenoh_variables_are_honoured(router_file, tmp_path, monkeypatch):
-    monkeypatch.setenv(bus.ROUTER_CONFIG_ENV, str(router_file))
-    assert value(bus.router_config(None), "listen/endpoints") == ["tcp/127.0.0.1:17601"]
+    monkeypatch.setenv(zenoh_config.ROUTER_CONFIG_ENV, str(router_file))
+    assert value(zenoh_config.router_config(None), "listen/endpoints") == ["tcp/127.0.0.1:17601"]
     session = tmp_path / "session.json5"
     session.write_text('{ mode: "peer", transport: { link: { tx: { lease: 7000 } } } }')
-    monkeypatch.setenv(bus.SESSION_CONFIG_ENV, str(session))
-    client = bus.client_config("tcp/127.0.0.1:17604")
+    monkeypatch.setenv(zenoh_config.SESSION_CONFIG_ENV, str(session))
+    client = zenoh_config.client_config("tcp/127.0.0.1:17604")
     assert value(client, "mode") == "client"  # a swarm process is a client of its router
     assert value(client, "transport/link/tx/lease") == 7000
     assert value(client, "connect/endpoints") == ["tcp/127.0.0.1:17604"]
-    monkeypatch.setenv(bus.OVERRIDE_ENV, 'transport/link/tx/lease=3000;mode="client"')
-    assert value(bus.client_config(), "transport/link/tx/lease") == 3000
-    assert value(bus.router_config(None), "transport/link/tx/lease") == 3000
+    monkeypatch.setenv(zenoh_config.OVERRIDE_ENV, 'transport/link/tx/lease=3000;mode="client"')
+    assert value(zenoh_config.client_config(), "transport/link/tx/lease") == 3000
+    assert value(zenoh_config.router_config(None), "transport/link/tx/lease") == 3000
 
 
 def test_without_files_the_projects_own_lease(monkeypatch):
-    for name in (bus.ROUTER_CONFIG_ENV, bus.SESSION_CONFIG_ENV, bus.OVERRIDE_ENV):
+    for name in (
+        zenoh_config.ROUTER_CONFIG_ENV,
+        zenoh_config.SESSION_CONFIG_ENV,
+        zenoh_config.OVERRIDE_ENV,
+    ):
         monkeypatch.delenv(name, raising=False)
-    assert value(bus.client_config(), "transport/link/tx/lease") == bus.LEASE_MS
-    assert value(bus.router_config(), "listen/endpoints") == [bus.DEFAULT_ENDPOINT]
+    assert value(zenoh_config.client_config(), "transport/link/tx/lease") == zenoh_config.LEASE_MS
+    assert value(zenoh_config.router_config(), "listen/endpoints") == [
+        zenoh_config.DEFAULT_ENDPOINT
+    ]
 
 
 @pytest.mark.parametrize(
@@ -74,18 +80,18 @@ def test_without_files_the_projects_own_lease(monkeypatch):
     ],
 )
 def test_a_bad_override_is_named(monkeypatch, override, match):
-    monkeypatch.setenv(bus.OVERRIDE_ENV, override)
+    monkeypatch.setenv(zenoh_config.OVERRIDE_ENV, override)
     with pytest.raises(ValueError, match=match):
-        bus.client_config()
+        zenoh_config.client_config()
 
 
 def test_a_bad_config_file_is_named(tmp_path):
     bad = tmp_path / "bad.json5"
     bad.write_text("{ mode: router ")
     with pytest.raises(ValueError, match=r"zenoh config file .*bad\.json5"):
-        bus.router_config(None, None, bad)
+        zenoh_config.router_config(None, None, bad)
     with pytest.raises(ValueError, match=r"zenoh config file .*missing\.json5"):
-        bus.router_config(None, None, tmp_path / "missing.json5")
+        zenoh_config.router_config(None, None, tmp_path / "missing.json5")
 
 
 def test_the_shipped_lab_files_are_what_the_lab_description_makes():
