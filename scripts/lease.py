@@ -28,7 +28,7 @@ from swarm.run.processes import free_port
 
 HOLDER = """
 import sys, threading, zenoh
-from swarm.protocol import bus
+from swarm.protocol import zenoh_config
 session = zenoh.open(zenoh_config.client_config(sys.argv[1]))
 token = session.liveliness().declare_token(sys.argv[2])
 print("ready", flush=True)

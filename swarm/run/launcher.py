@@ -238,7 +238,8 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
         ready = session.liveliness().declare_token(bus.Keys(run).launcher_alive)
         bag = folder / "bag"
-        if not args.no_record and not bag.exists():
+        # One bag per run: the host that runs the supervisor records it (a lab has one).
+        if not args.no_record and "supervisor" in roles and not bag.exists():
             group.start(
                 "record",
                 ["record", "--connect", endpoint, "--run", run, "--out", str(bag)],
