@@ -99,6 +99,7 @@ def test_three_hosts_cage_and_a_cut_host_stops_safely(hosts, tmp_path):
                 "--host-config",
                 str(path),
                 "--exit-when-done",
+                "--no-record",  # not what this test is about, and the 2-core VM has no CPU to spare
                 "--runs-dir",
                 str(tmp_path / f"runs{host}"),
             ]
