@@ -108,6 +108,13 @@ class ControllerParams:
     # lies farther than `endgame_recapture` r_cage from its own centre (the object has left the
     # ring) moves its centre onto the object; the end-game then carries it back to the goal.
     endgame_recapture: float | None = None
+    # Deviation (named, off by default): the same recapture while the path is under way. A robot
+    # whose view of the object lies farther than `transport_recapture` r_cage from its centre
+    # moves its centre onto the object; the offset then returns to the path at `endgame_gain`.
+    transport_recapture: float | None = None
+    # Deviation (named, off by default): the hold orbit gain also while the local governor has
+    # stopped this robot's clock (a ring that spins while it waits carries the object around).
+    governor_hold_orbit: bool = False
     # Robustness measure (named, on by default, reported): keep u from closing on a neighbour
     # nearer than r_i + r_j + contact_guard_distance. Eqs 12-13 alone let a robot squeezed between
     # a leader and a follower push into the follower (+1/(d²-D²) outweighs -1/(d⁴-D⁴)).
@@ -152,15 +159,15 @@ class ControllerParams:
             raise ValueError(
                 f"ControllerParams.quorum_hysteresis must be >= 0, got {self.quorum_hysteresis}"
             )
-        if self.endgame_recapture is not None and not (
-            isinstance(self.endgame_recapture, int | float)
-            and math.isfinite(self.endgame_recapture)
-            and self.endgame_recapture > 0
-        ):
-            raise ValueError(
-                "ControllerParams.endgame_recapture must be None or a finite number > 0 (a "
-                f"fraction of r_cage), got {self.endgame_recapture}"
-            )
+        for name in ("endgame_recapture", "transport_recapture"):
+            value = getattr(self, name)
+            if value is not None and not (
+                isinstance(value, int | float) and math.isfinite(value) and value > 0
+            ):
+                raise ValueError(
+                    f"ControllerParams.{name} must be None or a finite number > 0 (a "
+                    f"fraction of r_cage), got {value}"
+                )
         for name in ("gain_orbit_transport", "gain_orbit_hold"):
             value = getattr(self, name)
             if value is not None and not (

@@ -15,6 +15,9 @@ own tracker reports it, with identical code, no identities and no new messages
   reaches the end of the path, the robot moves its own centre by an offset
       ȯff = k (g − o_f)  while |g − o_f| > b (eps + l),   |off| ≤ λ r_cage,
   so that the cage pushes the object home and holds it there.
+* **Recapture** (`endgame_recapture` after the path, `transport_recapture` on it): a robot whose
+  view of the object lies beyond that many r_cage of its own centre moves its centre onto the
+  object (an object that slipped out of a closed ring is otherwise never caught again).
 
 Every robot runs this on the same object from the same broadcast, so their clocks and offsets
 agree up to their trackers' independent noise, which the filter (time constant τ_f) and the slow
@@ -61,6 +64,7 @@ class LocalReference:
         self._filtered: Array | None = None
         self._last: float | None = None
         self._holding = False
+        self._waiting = False
 
     @property
     def adapts(self) -> bool:
@@ -68,15 +72,16 @@ class LocalReference:
 
     @property
     def holding(self) -> bool:
-        """Whether this robot's reference rested at the goal at its last step."""
-        return self._holding
+        """Whether this robot's reference rested at the goal at its last step (or, with
+        `governor_hold_orbit`, its clock stood still)."""
+        return self._holding or self._waiting
 
     def reference(
         self, traj: Trajectory, now: float, observed: Array, cage: Cage
     ) -> tuple[Array | None, Array]:
         """(c, ċ) for this robot this period, from the broadcast `traj` and its view `observed`
         of the object's reference point."""
-        self._holding = False
+        self._holding = self._waiting = False
         if not self.adapts or traj.origin is None or traj.t0 is None:
             c, c_dot = reference(traj, now)
             self._holding = c is not None and path_done(traj, reference_time(traj, now))
@@ -94,7 +99,11 @@ class LocalReference:
         if p.local_governor:
             c, _ = reference_at(traj, self.tau)
             assert c is not None
-            rate = governor_rate(float(np.hypot(*(c - self._view()))), cage.radius, p)
+            if p.transport_recapture is not None and not path_done(traj, self.tau):
+                self._recapture(c, dt, cage, p.transport_recapture)
+            error = float(np.hypot(*(c + self.offset - self._view())))
+            rate = governor_rate(error, cage.radius, p)
+            self._waiting = rate == 0.0 and p.governor_hold_orbit
             self.tau += rate * advance
             c, c_dot = reference_at(traj, self.tau)
             c_dot = c_dot * rate
@@ -103,7 +112,7 @@ class LocalReference:
             c, c_dot = reference(traj, now)
         assert c is not None
         if not path_done(traj, self.tau):
-            return c, c_dot
+            return c + self.offset, c_dot
         self._holding = True
         if p.endgame == "off":
             return c, c_dot
@@ -129,6 +138,15 @@ class LocalReference:
     def _view(self) -> Array:
         assert self._filtered is not None
         return self._filtered
+
+    def _recapture(self, c: Array, dt: float, cage: Cage, beyond: float) -> None:
+        """Under way: onto an object beyond `beyond` r_cage of this robot's centre c + offset,
+        else the offset returns to the path at `endgame_gain`."""
+        view = self._view()
+        if float(np.hypot(*(view - c - self.offset))) > beyond * cage.radius:
+            self.offset = view - c
+        elif dt > 0.0:
+            self.offset = self.offset * (1.0 - self.params.endgame_gain * dt)
 
     def _integrate(self, goal: Array, dt: float, cage: Cage) -> None:
         p = self.params

@@ -125,6 +125,9 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "spacing_gain=0": ({"spacing_gain": 0.0}, {}),  # eqs 12-13 alone space the ring
     "gain_orbit_hold=off": ({"gain_orbit_hold": None}, {}),  # K_T of TRANSPORT at the goal too
     "endgame_recapture=1": ({"endgame_recapture": 1.0}, {}),  # a switch beside the defaults
+    "transport_recapture=1": ({"transport_recapture": 1.0}, {}),
+    "recapture=1": ({"endgame_recapture": 1.0, "transport_recapture": 1.0}, {}),  # both
+    "governor_hold_orbit=on": ({"governor_hold_orbit": True}, {}),
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),

@@ -20,12 +20,12 @@ GOAL = np.array([2.0, 0.0])
 DT = 0.05
 
 
-def _run(game: LocalReference, objects, t0: float, seconds: float):
+def _run(game: LocalReference, objects, t0: float, seconds: float, path: Trajectory = PATH):
     """Step `game` every DT for `seconds` from t0, the object at objects(t); the last reference."""
     c = None
     for k in range(round(seconds / DT)):
         t = t0 + k * DT
-        c, c_dot = game.reference(PATH, t, objects(t), CAGE)
+        c, c_dot = game.reference(path, t, objects(t), CAGE)
     return c, c_dot
 
 
@@ -209,3 +209,41 @@ def test_a_neighbour_beyond_the_workspace_never_stops_a_robot():
         from swarm.control.fields import fields_at
 
         fields_at(outside, np.zeros(2), 0.88, p)  # the field itself is undefined out there
+
+
+TRANSPORT = ControllerParams(local_governor=True, endgame="off", transport_recapture=1.0)
+LONG = Trajectory(kind="waypoint", speed=0.05, goal=(4.0, 0.0), origin=(0.0, 0.0), t0=0.0)
+
+
+def test_under_way_an_object_outside_the_ring_is_recaptured_and_the_path_taken_up_again():
+    """Mid-path the object lies 1.3 r_cage north of the held centre. Without the switch the
+    governor waits for it for good; with it the centre goes onto the object, the clock runs
+    again, and as the object follows the cage the offset returns to the path."""
+    start = 20.0
+    out = np.array([1.0, 1.3 * CAGE.radius])
+    plain = LocalReference(GOVERNED)
+    plain.reference(LONG, start, np.array([1.0, 0.0]), CAGE)  # the clock starts at 1 m
+    tau = plain.tau
+    c, _ = _run(plain, lambda t: out, start + DT, 20.0, LONG)
+    assert plain.tau == pytest.approx(tau, abs=1.0) and math.hypot(*(c - out)) > CAGE.radius
+    game = LocalReference(TRANSPORT)
+    game.reference(LONG, start, np.array([1.0, 0.0]), CAGE)
+    c, _ = _run(game, lambda t: out, start + DT, 3.0, LONG)
+    # onto the object's filtered view (which lagged it): the object is inside the ring again
+    assert math.hypot(*(c - out)) < 0.5 * CAGE.radius
+    held = {"c": c}
+    for k in range(round(40.0 / DT)):
+        held["c"], _ = game.reference(LONG, start + 3.05 + k * DT, held["c"], CAGE)
+    assert game.tau > tau + 25.0  # the clock ran on
+    assert math.hypot(*game.offset) < 0.1 * CAGE.radius  # back towards the path at k
+    with pytest.raises(ValueError, match="transport_recapture"):
+        ControllerParams(transport_recapture=-1.0)
+
+
+def test_governor_hold_orbit_reports_a_stopped_clock_as_holding():
+    """With `governor_hold_orbit` a robot whose clock stands still orbits at the hold gain."""
+    far = np.array([0.0, 0.9 * CAGE.radius])
+    for switch in (False, True):
+        game = LocalReference(ControllerParams(endgame="off", governor_hold_orbit=switch))
+        _run(game, lambda t: far, 20.0, 2.0)
+        assert game.holding is switch
