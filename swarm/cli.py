@@ -79,7 +79,8 @@ def _router(args: argparse.Namespace) -> int:
 
 def _world(args: argparse.Namespace) -> int:
     from swarm.sim.floor import build_world
-    from swarm.sim.server import WorldServer
+    from swarm.sim.roster import Roster
+    from swarm.sim.server import ServeOptions, WorldServer
 
     configure("world", level=args.log_level)
     sc = _scenario(args)
@@ -92,19 +93,23 @@ def _world(args: argparse.Namespace) -> int:
             session,
             bus.Keys(args.run),
             world,
-            clock=sc.clock,
-            spawn=spawn,
-            expected_robots=sc.robots if sc.clock == "lockstep" else 0,
-            lockstep_timeout=args.lockstep_timeout,
-            spawn_region=(*centre, cage.radius + sc.spawn_inner, cage.radius + sc.spawn_outer),
-            supervised=args.supervised,
-            ros2=_scarab_config(args.ros2) if args.ros2 is not None else None,
-            # A real robot whose agent is gone still stands on the floor, motors stopped.
-            publish_truth=not args.no_truth,
-            remove_departed=(args.departed or ("keep" if args.ros2 is not None else "remove"))
-            == "remove",
+            Roster(
+                spawn,
+                (*centre, cage.radius + sc.spawn_inner, cage.radius + sc.spawn_outer),
+                # A real robot whose agent is gone still stands on the floor, motors stopped.
+                remove_departed=(args.departed or ("keep" if args.ros2 is not None else "remove"))
+                == "remove",
+            ),
+            ServeOptions(
+                clock=sc.clock,
+                expected_robots=sc.robots if sc.clock == "lockstep" else 0,
+                lockstep_timeout=args.lockstep_timeout,
+                supervised=args.supervised,
+                ros2=_scarab_config(args.ros2) if args.ros2 is not None else None,
+                publish_truth=not args.no_truth,
+                latency_min_robots=args.latency_min_robots,
+            ),
         )
-        server.latency_min_robots = args.latency_min_robots
         log.info(
             "world up: %s, %d robots expected, clock %s, seed %d",
             shape.name,
@@ -116,9 +121,7 @@ def _world(args: argparse.Namespace) -> int:
             server.run(stop)
         finally:
             if args.latency_report:
-                from swarm.sim.server import latency_report
-
-                Path(args.latency_report).write_text(json.dumps(latency_report(server)))
+                Path(args.latency_report).write_text(json.dumps(server.meter.report()))
     return 0
 
 

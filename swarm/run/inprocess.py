@@ -5,7 +5,7 @@ the same order, so one seed gives the same trajectory either way
 (tests/integration/test_inprocess.py), at a fraction of the cost. Experiment batches use it; live
 runs stay multi-process.
 
-The order of one tick k, as in `WorldServer._run_lockstep`:
+The order of one tick k, as in the world server's lockstep loop (swarm/sim/server.py):
   1. the world's frames for tick k (each names the task in force: the one after judging k − 1);
   2. the supervisor judges the truth of tick k by the robots' states of tick k − 1;
   3. every robot steps on its frame, with neighbours' states of tick k − 1;

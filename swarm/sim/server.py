@@ -4,13 +4,15 @@ Each robot hears only its own `SensorFrame` (tracker pose, object seen by the tr
 power, laser). Ground truth goes out on its own key for the supervisor, dashboard and recorder,
 never to agents. Two clocks: `realtime` (wall-clock paced, commands applied as they come, a motor
 watchdog) and `lockstep` (tick k+1 only after every robot answered tick k; deterministic).
+
+This module is the I/O shell: bus callbacks, publishing and the two loops. Who is on the floor
+is `Roster`'s to say (swarm/sim/roster.py), when a lockstep tick may step `TickBarrier`'s
+(swarm/sim/lockstep.py), and the control latency is `LatencyMeter`'s (swarm/sim/latency.py).
 """
 
 from __future__ import annotations
 
 import logging
-import math
-import queue
 import threading
 import time
 import uuid
@@ -18,20 +20,21 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
 import msgspec
-import numpy as np
 import zenoh
 
 from swarm.protocol import bus
 from swarm.protocol.messages import (
     MotorCommand,
-    Pose2D,
     SupervisorAck,
     WorldCommand,
     encode,
 )
 from swarm.protocol.scarab_ros2 import ScarabConfig
 from swarm.sim.floor import sensor_frames, world_info
+from swarm.sim.latency import LatencyMeter
+from swarm.sim.lockstep import TickBarrier
 from swarm.sim.physics import World
+from swarm.sim.roster import Change, Join, Place, Remove, Restarted, Roster
 
 if TYPE_CHECKING:
     from swarm.sim.ros2_face import Ros2Face
@@ -39,15 +42,44 @@ if TYPE_CHECKING:
 log = logging.getLogger("swarm.world")
 
 WATCHDOG_S = 0.5
-# A robot whose liveliness token goes is removed only if it stays gone this long: a router
-# restart takes every token away at once, and they come back as the sessions reconnect.
-DEPARTED_GRACE_S = 3.0
 
 
 @dataclass
 class _Latest:
     cmd: MotorCommand
     received: float
+
+
+@dataclass(frozen=True)
+class ServeOptions:
+    """How a world is served.
+
+    `expected_robots`: lockstep starts once this many robots are announced; `lockstep_timeout`:
+    how long a tick waits for a robot (then it is dropped) or the supervisor's ack (then it goes
+    on); `supervised`: lockstep ticks also wait for the supervisor's ack; `ros2`: the robots'
+    sensors and motors are ROS 2 topics (swarm/sim/ros2_face.py); `publish_truth` off: the world
+    plays the lab only (robots and motion capture over ROS 2) and the tracker bridge
+    (swarm/sim/tracker.py) makes the truth from the tracker topics, as with real robots;
+    `latency_min_robots`: the latency meter counts only with this many robots on the floor.
+    """
+
+    clock: Literal["realtime", "lockstep"] = "realtime"
+    expected_robots: int = 0
+    lockstep_timeout: float = 5.0
+    supervised: bool = False
+    ros2: ScarabConfig | None = None
+    publish_truth: bool = True
+    latency_min_robots: int = 0
+
+    def __post_init__(self) -> None:
+        if self.clock not in ("realtime", "lockstep"):
+            raise ValueError(f"clock must be realtime or lockstep, got {self.clock!r}")
+        if not self.publish_truth and self.ros2 is None:
+            raise ValueError("a world without truth needs the ROS 2 face (and a tracker bridge)")
+        if self.ros2 is not None and self.clock != "realtime":
+            raise ValueError(
+                "the ROS 2 face runs on the realtime clock only (ROS topics carry no tick)"
+            )
 
 
 class WorldServer:
@@ -58,68 +90,31 @@ class WorldServer:
         session: zenoh.Session,
         keys: bus.Keys,
         world: World,
-        clock: Literal["realtime", "lockstep"] = "realtime",
-        spawn: list[Pose2D] | None = None,
-        expected_robots: int = 0,
-        lockstep_timeout: float = 5.0,
-        remove_departed: bool = True,
-        spawn_region: tuple[float, float, float, float] = (0.0, 0.0, 1.6, 3.6),
-        supervised: bool = False,
-        ros2: ScarabConfig | None = None,
-        publish_truth: bool = True,
+        roster: Roster | None = None,
+        options: ServeOptions | None = None,
     ) -> None:
-        if clock not in ("realtime", "lockstep"):
-            raise ValueError(f"clock must be realtime or lockstep, got {clock!r}")
-        if not publish_truth and ros2 is None:
-            raise ValueError("a world without truth needs the ROS 2 face (and a tracker bridge)")
-        if ros2 is not None and clock != "realtime":
-            raise ValueError(
-                "the ROS 2 face runs on the realtime clock only (ROS topics carry no tick)"
-            )
-        self.session, self.keys, self.world, self.clock = session, keys, world, clock
-        self.spawn = list(spawn or [])
-        self.spawn_region = spawn_region
-        self.expected = expected_robots
-        self.lockstep_timeout = lockstep_timeout
-        self.remove_departed = remove_departed
+        self.session, self.keys, self.world = session, keys, world
+        self.roster = roster or Roster()
+        self.options = options or ServeOptions()
+        self.clock = self.options.clock
+        self.barrier = TickBarrier(self.options.supervised)
+        self.meter = LatencyMeter(min_robots=self.options.latency_min_robots)
         self.cmd_inbox = bus.Inbox(MotorCommand, "world")
         self.admin_inbox = bus.Inbox(WorldCommand, "world")
         self.ack_inbox = bus.Inbox(SupervisorAck, "world")
-        # Lockstep with a supervisor: each tick also waits for its ack (see SupervisorAck).
-        self.supervised = supervised
-        self.judged = -2
-        self.task_seq = 0
-        self.supervisor_present = False
-        self.events: queue.Queue[tuple[str, str, Pose2D | None]] = queue.Queue()
         self.latest: dict[str, _Latest] = {}
         self._cmd_fresh = bus.FreshnessBook("MotorCommand")  # per robot, by its command's seq
         self._ack_fresh = bus.freshness("SupervisorAck")  # by the tick judged
-        self.answered: set[str] = set()  # robots that answered the current lockstep tick
         self.dropped: list[str] = []
         self.epoch = uuid.uuid4().hex[:12]  # tells a restarted world server from this one
-        self._departing: dict[str, float] = {}  # robot → monotonic time its removal is due
         self.unknown_robot = 0
         self._cond = threading.Condition()
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._last_scan_time = -1e9
         self._frames: dict[str, bytes] = {}  # this tick's encoded frames, by robot
-        # Realtime control latency: a frame's send time by tick, and sample → command times.
-        self._sent_at: dict[int, float] = {}
-        self.latencies: list[float] = []
-        self.frames_sent = 0
-        self.latency_warmup = 3.0  # s after the first frame before latencies count
-        self.latency_min_robots = 0  # ... and only while this many robots are on the floor
-        self._first_frame: float | None = None
-        # With a ROS 2 config the robots' sensors and motors are ROS 2 topics
-        # (swarm/sim/ros2_face.py).
-        self.ros2 = ros2
-        # Off: the world plays the lab only (robots and motion capture, over ROS 2), and the
-        # tracker bridge (swarm/sim/tracker.py) makes the truth from the tracker topics, as with
-        # real robots.
-        self.publish_truth = publish_truth
         self.face: Ros2Face | None = None
         self._ros_seq = 0
-        self._congestion = bus.congestion(clock == "lockstep")
+        self._congestion = bus.congestion(self.clock == "lockstep")
 
     # --- bus callbacks (zenoh threads: no zenoh calls, no blocking) --------------------------
 
@@ -140,11 +135,9 @@ class WorldServer:
                 return
             now = time.monotonic()
             self.latest[robot] = _Latest(cmd, now)
-            sent = self._sent_at.get(cmd.tick)
-            if sent is not None and len(self.latencies) < 1_000_000:
-                self.latencies.append(now - sent)
+            self.meter.heard(cmd.tick, now)
             if self.clock == "lockstep" and cmd.tick == self.world.tick:
-                self.answered.add(robot)
+                self.barrier.answer(robot)
                 self._cond.notify_all()
 
     def _on_ros_cmd(self, robot: str, v: float, w: float) -> None:
@@ -165,29 +158,29 @@ class WorldServer:
             if why is not None:
                 self.ack_inbox.reject_stale(str(sample.key_expr), why)
                 return
-            self.judged, self.task_seq = ack.judged, ack.task_seq
+            self.barrier.ack(ack.judged, ack.task_seq)
             self._cond.notify_all()
 
     def _on_supervisor_alive(self, sample: zenoh.Sample) -> None:
         with self._cond:
-            self.supervisor_present = sample.kind == zenoh.SampleKind.PUT
-            if not self.supervisor_present:
+            present = self.barrier.supervisor_present = sample.kind == zenoh.SampleKind.PUT
+            if not present:
                 self._ack_fresh.forget()  # a restarted supervisor starts fresh
-            if not self.supervisor_present and self.clock == "lockstep" and self.supervised:
+            if not present and self.clock == "lockstep" and self.barrier.supervised:
                 log.warning("supervisor gone: lockstep goes on without its acks")
             self._cond.notify_all()
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         robot = bus.Keys.robot_of(str(sample.key_expr))
         kind = "join" if sample.kind == zenoh.SampleKind.PUT else "leave"
-        self.events.put((kind, robot, None))
+        self.roster.post(kind, robot)
         with self._cond:
             self._cond.notify_all()
 
     def _on_admin(self, sample: zenoh.Sample) -> None:
         msg = self.admin_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if msg is not None:
-            self.events.put((msg.action, msg.key, msg.pose))
+            self.roster.post(msg.action, msg.key, msg.pose)
 
     def _on_info_query(self, query: zenoh.Query) -> None:
         info = world_info(
@@ -197,73 +190,35 @@ class WorldServer:
 
     # --- membership ---------------------------------------------------------------------------
 
-    def _next_pose(self) -> Pose2D:
-        if self.spawn:
-            return self.spawn.pop(0)
-        cx, cy, r_in, r_out = self.spawn_region
-        taken = self.world.robot_positions()
-        rng = self.world.streams.rng("join_spawn", len(self.world.robots))
-        for _ in range(10_000):
-            rad = math.sqrt(rng.uniform(r_in**2, r_out**2))
-            a = rng.uniform(0, 2 * math.pi)
-            x, y = cx + rad * math.cos(a), cy + rad * math.sin(a)
-            if len(taken) == 0 or np.min(np.hypot(*(taken - (x, y)).T)) > 0.5:
-                return Pose2D(x, y, float(rng.uniform(-math.pi, math.pi)))
-        raise RuntimeError("no free spawn position left")
-
     def _process_events(self, batch_join: bool = False) -> None:
-        joins: list[tuple[str, Pose2D | None]] = []
-        while True:
-            try:
-                kind, robot, pose = self.events.get_nowait()
-            except queue.Empty:
-                break
-            if kind == "place":
-                if robot in self.world.robots and pose is not None:
-                    with self._cond:
-                        self.world.place_robot(robot, pose)
-                else:
-                    log.warning("place request for unknown robot %r (or no pose) ignored", robot)
-            elif kind in ("join", "add"):
-                if self._departing.pop(robot, None) is not None:
-                    log.info("robot %s is back within the grace period; its body stays", robot)
-                    with self._cond:
-                        self.latest.pop(robot, None)  # a restarted agent counts from 1 again
-                        self._cmd_fresh.forget(robot)
-                if robot not in self.world.robots and robot not in [j[0] for j in joins]:
-                    joins.append((robot, pose))
-            elif kind == "leave" and not self.remove_departed:
-                continue
-            elif kind == "leave" and robot in self.world.robots:
-                self._departing.setdefault(robot, time.monotonic() + DEPARTED_GRACE_S)
-            elif robot in self.world.robots:
-                self._remove(robot, "removed")
-            elif kind == "remove":
-                log.warning("remove request for unknown robot %r ignored", robot)
-        now = time.monotonic()
-        for robot, due in list(self._departing.items()):
-            if now >= due:
-                del self._departing[robot]
-                if robot in self.world.robots:
-                    self._remove(robot, f"left (gone for {DEPARTED_GRACE_S:.0f} s)")
-        # Sorted so that lockstep slots (spawn pose, noise stream) do not depend on arrival order.
-        for robot, pose in sorted(joins, key=lambda j: j[0]) if batch_join else joins:
+        """Apply what the membership events so far mean for the floor (swarm/sim/roster.py)."""
+        for change in self.roster.changes(list(self.world.robots), time.monotonic(), batch_join):
+            self._apply(change)
+
+    def _apply(self, change: Change) -> None:
+        robot = change.robot
+        if isinstance(change, Place):
             with self._cond:
-                self.world.add_robot(robot, pose or self._next_pose())
+                self.world.place_robot(robot, change.pose)
+        elif isinstance(change, Restarted):
+            with self._cond:
+                self.latest.pop(robot, None)  # a restarted agent counts from 1 again
+                self._cmd_fresh.forget(robot)
+        elif isinstance(change, Remove):
+            self._remove(robot, change.why)
+        elif isinstance(change, Join):
+            with self._cond:
+                self.world.add_robot(robot, change.pose or self.roster.next_pose(self.world))
             if self.face is not None:
                 self.face.add(robot)
             log.info("robot %s joined (%d on the floor)", robot, len(self.world.robots))
-
-    def _departure_due(self) -> bool:
-        now = time.monotonic()
-        return any(now >= due for due in self._departing.values())
 
     def _remove(self, robot: str, why: str) -> None:
         with self._cond:
             self.world.remove_robot(robot)
             self.latest.pop(robot, None)
             self._cmd_fresh.forget(robot)
-            self.answered.discard(robot)
+            self.barrier.answered.discard(robot)
         pub = self._publishers.pop(robot, None)
         if pub is not None:
             pub.undeclare()
@@ -299,17 +254,11 @@ class WorldServer:
             with_scan=with_scan,
             lockstep=lockstep,
             expect_from=expect_from,
-            task_seq=self.task_seq if lockstep and self.supervised else 0,
+            task_seq=self.barrier.task_seq if lockstep and self.barrier.supervised else 0,
         )
         self._frames = {robot: encode(frame) for robot, frame in frames.items()}
         with self._cond:
-            now = time.monotonic()
-            self._first_frame = self._first_frame or now
-            self._sent_at.pop(w.tick - 200, None)
-            counting = len(w.robots) >= self.latency_min_robots
-            if counting and now - self._first_frame >= self.latency_warmup:
-                self._sent_at[w.tick] = now
-                self.frames_sent += len(self._frames)
+            self.meter.sent(w.tick, len(self._frames), len(w.robots), time.monotonic())
         for robot, payload in self._frames.items():
             self._publisher(robot).put(payload)
 
@@ -319,7 +268,7 @@ class WorldServer:
         return set(self.world.robots) & set(self._frames)
 
     def _publish_truth(self) -> None:
-        if not self.publish_truth:
+        if not self.options.publish_truth:
             return
         rejected = dict(
             self.cmd_inbox.rejected + self.admin_inbox.rejected + self.ack_inbox.rejected
@@ -338,10 +287,10 @@ class WorldServer:
     # --- loops --------------------------------------------------------------------------------
 
     def run(self, stop: threading.Event) -> None:
-        if self.ros2 is not None:
+        if self.options.ros2 is not None:
             from swarm.sim.ros2_face import Ros2Face
 
-            self.face = Ros2Face(self.session, self.ros2, self._on_ros_cmd)
+            self.face = Ros2Face(self.session, self.options.ros2, self._on_ros_cmd)
         subs = [
             self.session.declare_subscriber(self.keys.all_cmds, self._on_cmd),
             self.session.declare_subscriber(self.keys.world_admin, self._on_admin),
@@ -390,20 +339,22 @@ class WorldServer:
                 stop.wait(delay)
 
     def _run_lockstep(self, stop: threading.Event) -> None:
-        if self.supervised:
+        barrier, expected = self.barrier, self.options.expected_robots
+        timeout = self.options.lockstep_timeout
+        if barrier.supervised:
             log.info("lockstep: waiting for the supervisor")
-        while self.supervised and not stop.is_set() and self.judged < -1:
+        while barrier.supervised and not stop.is_set() and barrier.judged < -1:
             with self._cond:
                 self._cond.wait(0.5)
-        log.info("lockstep: waiting for %d robots", self.expected)
-        while not stop.is_set() and len(self.world.robots) < self.expected:
-            if self.events.qsize() + len(self.world.robots) >= self.expected:
+        log.info("lockstep: waiting for %d robots", expected)
+        while not stop.is_set() and len(self.world.robots) < expected:
+            if self.roster.announced() + len(self.world.robots) >= expected:
                 self._process_events(batch_join=True)
                 break
             log.info(
                 "lockstep: waiting for robots (%d of %d announced)",
-                self.events.qsize(),
-                self.expected,
+                self.roster.announced(),
+                expected,
             )
             stop.wait(0.2)
         answered_last: set[str] = set()
@@ -413,21 +364,13 @@ class WorldServer:
                 stop.wait(0.05)  # simulated time stands still with nobody on the floor
                 continue
             with self._cond:
-                self.answered = set()
+                barrier.open()
             self._publish_frames(answered_last)
             self._publish_truth()
-            deadline = time.monotonic() + self.lockstep_timeout
+            deadline = time.monotonic() + timeout
             with self._cond:
-                while not stop.is_set():
-                    missing = self._awaited() - self.answered
-                    waiting_supervisor = (
-                        self.supervised
-                        and self.supervisor_present
-                        and self.judged < self.world.tick
-                    )
-                    if not missing and not waiting_supervisor:
-                        break
-                    if not self.events.empty() or self._departure_due():
+                while not stop.is_set() and not barrier.ready(self._awaited(), self.world.tick):
+                    if self.roster.has_events() or self.roster.departure_due(time.monotonic()):
                         # A robot joined, or one that left is past its grace: nobody waits for it.
                         self._cond.release()
                         try:
@@ -439,21 +382,21 @@ class WorldServer:
                     if remaining <= 0:
                         break
                     self._cond.wait(min(remaining, 0.1))
-                missing = self._awaited() - self.answered
+                missing = barrier.missing(self._awaited())
             if stop.is_set():
                 break
-            if self.supervised and self.supervisor_present and self.judged < self.world.tick:
+            if barrier.awaits_supervisor(self.world.tick):
                 log.warning(
                     "lockstep: no supervisor ack for tick %d within %.1f s; going on",
                     self.world.tick,
-                    self.lockstep_timeout,
+                    timeout,
                 )
             for robot in sorted(missing):
                 log.warning(
                     "lockstep: robot %s did not answer tick %d within %.1f s; dropped",
                     robot,
                     self.world.tick,
-                    self.lockstep_timeout,
+                    timeout,
                 )
                 self.dropped.append(robot)
                 self._remove(robot, "dropped")
@@ -462,18 +405,5 @@ class WorldServer:
                     latest = self.latest.get(robot)  # None: joined during this tick, stands
                     v, w = (latest.cmd.v, latest.cmd.w) if latest is not None else (0.0, 0.0)
                     self.world.set_command(robot, v, w)
-                answered_last = set(self.answered)
+                answered_last = set(barrier.answered)
                 self.world.step()
-
-
-def latency_report(server: WorldServer) -> dict[str, float | int | None]:
-    """Tracker sample (frame sent) → the robot's command for it at the world: p50/p99 (ms),
-    and delivery (commands matched to a frame / frames sent). Applied at the next step."""
-    lat = np.array(server.latencies) * 1e3
-    return {
-        "frames": server.frames_sent,
-        "commands": len(lat),
-        "delivery": len(lat) / server.frames_sent if server.frames_sent else None,
-        "p50_ms": float(np.percentile(lat, 50)) if len(lat) else None,
-        "p99_ms": float(np.percentile(lat, 99)) if len(lat) else None,
-    }

@@ -11,7 +11,7 @@ import pytest
 from swarm.hal.simulated import SimulatedHAL
 from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import Pose2D, WorldCommand, WorldTruth, encode
-from swarm.sim.server import DEPARTED_GRACE_S
+from swarm.sim.roster import DEPARTED_GRACE_S
 
 pytestmark = pytest.mark.timeout(90)
 
