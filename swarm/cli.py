@@ -419,7 +419,8 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _up(args: argparse.Namespace) -> int:
-    from swarm.run.launcher import launch, load_host_config
+    from swarm.run.host_plan import UpOptions, load_host_config
+    from swarm.run.launcher import launch
 
     configure("up", level=args.log_level)
     host = load_host_config(args.host_config) if args.host_config else {}
@@ -428,7 +429,7 @@ def _up(args: argparse.Namespace) -> int:
     sc = _scenario(args)
     if sc.robots:  # 0: robots join later (swarm join)
         sc.check_team()
-    return launch(args, sc, host)
+    return launch(UpOptions.from_args(args), sc, host)
 
 
 def _role_commands(sub: argparse._SubParsersAction) -> None:

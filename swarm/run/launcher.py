@@ -6,22 +6,21 @@ status for its live table, and ends when the task ends (or on Ctrl-C), leaving n
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import os
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-import msgspec
 import zenoh
 
-from swarm.protocol import bus, security, zenoh_config
+from swarm.protocol import bus
 from swarm.protocol.messages import LauncherCommand, TaskStatus
-from swarm.run.processes import ProcessGroup, free_port
+from swarm.run.host_plan import HostPlan, UpOptions, host_plan
+from swarm.run.processes import ProcessGroup
 from swarm.scenario.config import Scenario
 
 log = logging.getLogger("swarm.launcher")
@@ -61,280 +60,208 @@ class StatusBoard:
         return True
 
 
-def role_args(run: str, endpoint: str, sc_path: Path) -> list[str]:
-    return ["--connect", endpoint, "--run", run, "--scenario", str(sc_path)]
-
-
 def dashboard_args(endpoint: str, run: str, port: int) -> list[str]:
     """`swarm dashboard` for one run on one port."""
     return ["dashboard", "--connect", endpoint, "--run", run, "--port", str(port)]
 
 
-ROLES = ("router", "world", "tracker", "supervisor", "agents", "dashboard")
-DEFAULT_ROLES = ["router", "world", "supervisor", "agents", "dashboard"]
+@dataclass(frozen=True)
+class RoleCommands:
+    """Each role's `swarm` command line for one host plan, made here only; tests parse every one
+    with the real parser (`swarm.cli.build_parser`)."""
+
+    plan: HostPlan
+    options: UpOptions
+    scenario: Path  # the run's scenario file, which every role reads
+    report: Path
+
+    def _common(self) -> list[str]:
+        plan = self.plan
+        return ["--connect", plan.connect, "--run", plan.run, "--scenario", str(self.scenario)]
+
+    def router(self) -> list[str]:
+        argv = ["router"]
+        for endpoint in self.plan.listen:
+            argv += ["--listen", endpoint]
+        for peer in self.plan.peers:
+            argv += ["--peer", peer]
+        return argv
+
+    def record(self, bag: Path) -> list[str]:
+        return ["record", "--connect", self.plan.connect, "--run", self.plan.run, "--out", str(bag)]
+
+    def world(self) -> list[str]:
+        argv = ["world", *self._common(), "--supervised"]
+        if self.plan.hal == "scarab":
+            ros2_config = self.plan.ros2_config or self.plan.hal_config
+            argv += ["--ros2", *([ros2_config] if ros2_config else [])]
+        return argv
+
+    def tracker(self) -> list[str]:
+        argv = ["tracker", *self._common(), "--smoothing", str(self.plan.tracker_smoothing)]
+        config = self.plan.ros2_config or self.plan.hal_config
+        return argv + (["--ros2", config] if config else [])
+
+    def supervisor(self, exit_when_done: bool) -> list[str]:
+        argv = ["supervisor", *self._common(), "--report", str(self.report)]
+        if self.options.trace:
+            argv += ["--trace", str(Path(self.options.trace).resolve())]
+        if exit_when_done:
+            argv.append("--exit-when-done")
+        if self.options.wait_start:
+            argv.append("--wait-start")
+        return argv
+
+    def agent(self, key: str) -> list[str]:
+        argv = ["agent", *self._common(), "--key", key]
+        if self.plan.hal == "scarab":
+            argv += ["--hal", "scarab"]
+            argv += ["--hal-config", self.plan.hal_config] if self.plan.hal_config else []
+        return argv
+
+    def dashboard(self) -> list[str]:
+        return dashboard_args(self.plan.connect, self.plan.run, self.options.dashboard_port)
 
 
-class HostFile(msgspec.Struct, forbid_unknown_fields=True):
-    """A host's deployment file (deploy/*.toml): every key optional, each with its type."""
+class Launch:
+    """One host's part of a run: its processes, the operator's requests, the live status line."""
 
-    run: str | msgspec.UnsetType = msgspec.UNSET
-    roles: list[str] | msgspec.UnsetType = msgspec.UNSET
-    listen: list[str] | msgspec.UnsetType = msgspec.UNSET
-    peers: list[str] | msgspec.UnsetType = msgspec.UNSET
-    connect: str | msgspec.UnsetType = msgspec.UNSET
-    robot_keys: list[str] | msgspec.UnsetType = msgspec.UNSET
-    hal: Literal["simulated", "scarab"] | msgspec.UnsetType = msgspec.UNSET
-    hal_config: str | msgspec.UnsetType = msgspec.UNSET
-    ros2_config: str | msgspec.UnsetType = msgspec.UNSET
-    scenario: str | msgspec.UnsetType = msgspec.UNSET
-    dashboard_port: int | msgspec.UnsetType = msgspec.UNSET
-    tracker_smoothing: float | msgspec.UnsetType = msgspec.UNSET
-    security: dict[str, str] | msgspec.UnsetType = msgspec.UNSET
+    def __init__(self, options: UpOptions, sc: Scenario, plan: HostPlan) -> None:
+        self.options, self.sc, self.plan = options, sc, plan
+        self.roles = plan.roles
+        self.folder = Path(options.runs_dir) / plan.run
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.sc_path = self.folder / "scenario.json"
+        self.sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
+        self.report = Path(options.report) if options.report else self.folder / "report.json"
+        self.commands = RoleCommands(plan, options, self.sc_path, self.report)
+        # Without a dashboard nobody can stop the run but the task's end.
+        self.exit_when_done = options.exit_when_done or "dashboard" not in self.roles
+        self.group = ProcessGroup(self.folder)
+        self.status = StatusBoard()
+        self.requests: list[LauncherCommand] = []
+        self.agents: list[str] = []
+        self._inbox = bus.Inbox(LauncherCommand, "up")
 
+    def run(self, stop: threading.Event) -> int:
+        """Start the roles, watch until the task ends (or `stop`), stop everything; the exit
+        code (0: success)."""
+        plan, sc = self.plan, self.sc
+        print(
+            f"run {plan.run}: roles {','.join(self.roles)}; "
+            f"robots {','.join(plan.robot_keys) or '-'}; object {sc.object}, clock {sc.clock}, "
+            f"seed {sc.seed}, HAL {plan.hal}; logs in {self.folder}",
+            flush=True,
+        )
+        session = None
+        try:
+            if "router" in self.roles:
+                self.group.start("router", self.commands.router(), env=plan.env("router"))
+            if plan.env("launcher"):
+                os.environ.update(plan.env("launcher") or {})  # this process's own session
+            session = bus.open_client(plan.connect, "up")
+            keys = bus.Keys(plan.run)
+            entities = [
+                session.declare_subscriber(keys.status, self.status.on_sample),
+                session.declare_subscriber(keys.launcher_control, self._on_request),
+                session.liveliness().declare_token(keys.launcher_alive),
+            ]
+            self._start_roles()
+            self._watch(stop)
+            bus.undeclare_all(*entities)
+        finally:
+            self._stop_all(session)
+        return self._summary()
 
-@dataclass
-class HostPlan:
-    """What `swarm up` runs on this host: which roles, which robots, and where they connect."""
+    def _on_request(self, sample: zenoh.Sample) -> None:
+        msg = self._inbox.decode(str(sample.key_expr), bus.payload_of(sample))
+        if msg is not None:
+            self.requests.append(msg)
 
-    run: str
-    roles: list[str]
-    listen: list[str]  # this host's router endpoints (with the router role)
-    peers: list[str]  # other hosts' routers that ours connects to
-    connect: str  # where this host's processes connect
-    robot_keys: list[str]
-    hal: str = "simulated"
-    hal_config: str | None = None
-    ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
-    tracker_smoothing: float = 0.0
-    # Role (router, world, tracker, supervisor, dashboard, launcher, agents) → security file;
-    # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/protocol/security.py).
-    security: dict[str, str] = field(default_factory=dict)
-
-    def env(self, role: str, key: str = "") -> dict[str, str] | None:
-        """The environment that gives one process its own credential, if any."""
-        path = self.security.get(role)
-        return {security.ENV: path.format(key=key)} if path else None
-
-
-def load_host_config(path: str | Path) -> dict[str, Any]:
-    """A host's deployment file (TOML, the keys of `HostFile`), relative paths against the
-    file's folder. An unknown key or a wrong type is an error naming the file, the key and the
-    type expected."""
-    path = Path(path)
-    try:
-        decoded = msgspec.toml.decode(path.read_bytes(), type=HostFile)
-    except (OSError, msgspec.DecodeError) as exc:
-        raise ValueError(f"{path}: {exc}") from exc
-    data = {
-        key: getattr(decoded, key)
-        for key in decoded.__struct_fields__
-        if getattr(decoded, key) is not msgspec.UNSET
-    }
-    for key in ("hal_config", "ros2_config", "scenario"):
-        if key in data and not Path(data[key]).is_absolute():
-            data[key] = str((path.parent / data[key]).resolve())
-    for role, file in data.get("security", {}).items():
-        if role not in (*ROLES, "launcher"):
-            raise ValueError(f"{path}: [security] {role!r} is not a role ({list(ROLES)})")
-        data["security"][role] = file if Path(file).is_absolute() else str(path.parent / file)
-    return data
-
-
-def host_plan(args: argparse.Namespace, sc: Scenario, host: dict[str, Any]) -> HostPlan:
-    """Command-line options over the host file over the defaults (every role, loopback)."""
-
-    def pick(name: str, default: Any) -> Any:
-        value = getattr(args, name, None)
-        return value if value not in (None, []) else host.get(name, default)
-
-    roles = pick("roles", list(DEFAULT_ROLES))
-    if isinstance(roles, str):
-        roles = [r.strip() for r in roles.split(",") if r.strip()]
-    bad = sorted(set(roles) - set(ROLES))
-    if bad or not roles:
-        raise ValueError(f"roles must be some of {list(ROLES)}, got {roles}")
-    if "world" in roles and "tracker" in roles:
-        raise ValueError("roles world and tracker both publish the truth: choose one")
-    if args.no_dashboard and "dashboard" in roles:
-        roles = [r for r in roles if r != "dashboard"]
-    run = args.run if args.run != "demo" else host.get("run")
-    if run is None:  # `swarm up` namespaces its run itself unless told one
-        run = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
-    listen = pick("listen", [])
-    if "router" in roles and not listen:
-        listen = [f"tcp/127.0.0.1:{args.port or free_port()}"]
-    connect = pick("connect", listen[0] if "router" in roles else zenoh_config.DEFAULT_ENDPOINT)
-    keys = pick("robot_keys", [bus.robot_key(i) for i in range(sc.robots)])
-    if isinstance(keys, str):
-        keys = [k.strip() for k in keys.split(",") if k.strip()]
-    hal = pick("hal", "simulated")
-    if hal not in ("simulated", "scarab"):
-        raise ValueError(f"hal must be simulated or scarab, got {hal!r}")
-    return HostPlan(
-        run=run,
-        roles=list(roles),
-        listen=list(listen),
-        peers=list(pick("peers", [])),
-        connect=connect,
-        robot_keys=list(keys),
-        hal=hal,
-        hal_config=pick("hal_config", None),
-        ros2_config=pick("ros2_config", None),
-        tracker_smoothing=float(pick("tracker_smoothing", 0.0)),
-        security=dict(host.get("security", {})),
-    )
-
-
-def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None = None) -> int:
-    plan = host_plan(args, sc, host or {})
-    run, roles = plan.run, plan.roles
-    folder = Path(args.runs_dir) / run
-    folder.mkdir(parents=True, exist_ok=True)
-    sc_path = folder / "scenario.json"
-    sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
-    endpoint = plan.connect
-    report = Path(args.report) if args.report else folder / "report.json"
-    group = ProcessGroup(folder)
-    stop = threading.Event()
-    bus.install_stop_handlers(stop)
-    common = role_args(run, endpoint, sc_path)
-    print(
-        f"run {run}: roles {','.join(roles)}; robots {','.join(plan.robot_keys) or '-'}; "
-        f"object {sc.object}, clock {sc.clock}, seed {sc.seed}, HAL {plan.hal}; logs in {folder}",
-        flush=True,
-    )
-    status = StatusBoard()
-    session = None
-    world_args = ["world", *common, "--supervised"]
-    agent_extra: list[str] = []
-    if plan.hal == "scarab":
-        ros2_config = plan.ros2_config or plan.hal_config
-        world_args += ["--ros2", *([ros2_config] if ros2_config else [])]
-        agent_extra = [
-            "--hal",
-            "scarab",
-            *(["--hal-config", plan.hal_config] if plan.hal_config else []),
-        ]
-    try:
-        if "router" in roles:
-            router_args = ["router"]
-            for ep in plan.listen:
-                router_args += ["--listen", ep]
-            for peer in plan.peers:
-                router_args += ["--peer", peer]
-            group.start("router", router_args, env=plan.env("router"))
-        if plan.env("launcher"):
-            os.environ.update(plan.env("launcher") or {})  # this process's own session
-        session = bus.open_client(endpoint, "up")
-        requests: list[LauncherCommand] = []
-        launcher_inbox = bus.Inbox(LauncherCommand, "up")
-
-        def on_request(sample: zenoh.Sample) -> None:
-            msg = launcher_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
-            if msg is not None:
-                requests.append(msg)
-
-        sub = session.declare_subscriber(bus.Keys(run).status, status.on_sample)
-        req_sub = session.declare_subscriber(bus.Keys(run).launcher_control, on_request)
-        ready = session.liveliness().declare_token(bus.Keys(run).launcher_alive)
-        bag = folder / "bag"
+    def _start_roles(self) -> None:
+        plan, roles, group, commands = self.plan, self.roles, self.group, self.commands
+        bag = self.folder / "bag"
         # One bag per run: the host that runs the supervisor records it (a lab has one).
-        if not args.no_record and "supervisor" in roles and not bag.exists():
-            group.start(
-                "record",
-                ["record", "--connect", endpoint, "--run", run, "--out", str(bag)],
-                env=plan.env("launcher"),
-            )
+        if self.options.record and "supervisor" in roles and not bag.exists():
+            group.start("record", commands.record(bag), env=plan.env("launcher"))
             deadline = time.monotonic() + 10.0  # it subscribes, then opens the bag's folder
             while not bag.exists() and time.monotonic() < deadline:
                 time.sleep(0.05)
             print(f"recording: {bag}", flush=True)
         if "world" in roles:
-            group.start("world", world_args, env=plan.env("world"))
+            group.start("world", commands.world(), env=plan.env("world"))
         if "tracker" in roles:
-            tracker_config = plan.ros2_config or plan.hal_config
-            tracker_args = ["tracker", *common, "--smoothing", str(plan.tracker_smoothing)]
-            group.start(
-                "tracker",
-                tracker_args + (["--ros2", tracker_config] if tracker_config else []),
-                env=plan.env("tracker"),
-            )
-        dashboard = "dashboard" in roles
-        exit_when_done = args.exit_when_done or not dashboard
-        sup_args = ["supervisor", *common, "--report", str(report)]
-        if args.trace:
-            sup_args += ["--trace", str(Path(args.trace).resolve())]
-        if exit_when_done:
-            sup_args.append("--exit-when-done")
-        if args.wait_start:
-            sup_args.append("--wait-start")
+            group.start("tracker", commands.tracker(), env=plan.env("tracker"))
         if "supervisor" in roles:
-            group.start("supervisor", sup_args, env=plan.env("supervisor"))
-        agents: list[str] = []
-        keys = list(plan.robot_keys) if "agents" in roles else []
-
-        def add_agent(key: str | None = None) -> None:
-            name = f"agent-{len(agents):03d}"
-            key = key or bus.robot_key(len(agents))
             group.start(
-                name, ["agent", *common, "--key", key, *agent_extra], env=plan.env("agents", key)
+                "supervisor",
+                commands.supervisor(self.exit_when_done),
+                env=plan.env("supervisor"),
             )
-            agents.append(name)
+        for key in plan.robot_keys if "agents" in roles else []:
+            self._add_agent(key)
+        if "dashboard" in roles:
+            group.start("dashboard", commands.dashboard(), env=plan.env("dashboard"))
+            print(f"dashboard: http://127.0.0.1:{self.options.dashboard_port}", flush=True)
 
-        for key in keys:
-            add_agent(key)
-        if dashboard:
-            group.start(
-                "dashboard",
-                dashboard_args(endpoint, run, args.dashboard_port),
-                env=plan.env("dashboard"),
-            )
-            print(f"dashboard: http://127.0.0.1:{args.dashboard_port}", flush=True)
+    def _add_agent(self, key: str | None = None) -> None:
+        name = f"agent-{len(self.agents):03d}"
+        key = key or bus.robot_key(len(self.agents))
+        self.group.start(name, self.commands.agent(key), env=self.plan.env("agents", key))
+        self.agents.append(name)
+
+    def _handle(self, msg: LauncherCommand) -> None:
+        """An operator's request (the dashboard's add / remove / object buttons)."""
+        if "world" not in self.roles:
+            return  # operator requests are for the launcher that runs the world
+        running = [a for a in self.agents if self.group.procs[a].poll() is None]
+        if msg.action == "add":
+            if "agents" not in self.roles:
+                log.warning("add refused: this host runs no agents")
+                return
+            self._add_agent()
+            print(f"started {self.agents[-1]}", flush=True)
+        elif msg.action == "object":
+            self._change_object(msg.object)
+        elif running:
+            self.group.stop([running[-1]])
+            print(f"stopped {running[-1]}", flush=True)
+
+    def _change_object(self, name: str | None) -> None:
+        phase = self.status.phase or "idle"
+        if phase != "idle" or not name:
+            log.warning("object change refused: only before the start (phase %s)", phase)
+            return
+        try:
+            changed = replace(self.sc, object=name)
+            if changed.robots:
+                changed.check_team()
+            else:
+                changed.shape()
+        except ValueError as exc:
+            log.warning("object change refused: %s", exc)
+            return
+        self.sc = changed
+        self.sc_path.write_text(json.dumps(changed.as_dict(), indent=2))
+        self.group.stop(["world", "supervisor"])
+        self.group.start("world", self.commands.world(), env=self.plan.env("world"))
+        if "supervisor" in self.roles:
+            argv = self.commands.supervisor(self.exit_when_done)
+            self.group.start("supervisor", argv, env=self.plan.env("supervisor"))
+        print(f"object is now {changed.object}", flush=True)
+
+    def _watch(self, stop: threading.Event) -> None:
+        roles, group, status = self.roles, self.group, self.status
         announced_end = False
         t0 = time.monotonic()
         last_print = 0.0
         while not stop.is_set():
-            while requests:
-                msg = requests.pop(0)
-                if "world" not in roles:
-                    continue  # operator requests are for the launcher that runs the world
-                running = [a for a in agents if group.procs[a].poll() is None]
-                if msg.action == "add":
-                    if "agents" not in roles:
-                        log.warning("add refused: this host runs no agents")
-                        continue
-                    add_agent()
-                    print(f"started {agents[-1]}", flush=True)
-                elif msg.action == "object":
-                    phase = status.phase or "idle"
-                    if phase != "idle" or not msg.object:
-                        log.warning(
-                            "object change refused: only before the start (phase %s)", phase
-                        )
-                        continue
-                    try:
-                        changed = replace(sc, object=msg.object)
-                        if changed.robots:
-                            changed.check_team()
-                        else:
-                            changed.shape()
-                        sc = changed
-                    except ValueError as exc:
-                        log.warning("object change refused: %s", exc)
-                        continue
-                    sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
-                    group.stop(["world", "supervisor"])
-                    group.start("world", world_args, env=plan.env("world"))
-                    if "supervisor" in roles:
-                        group.start("supervisor", sup_args, env=plan.env("supervisor"))
-                    print(f"object is now {sc.object}", flush=True)
-                elif running:
-                    group.stop([running[-1]])
-                    print(f"stopped {running[-1]}", flush=True)
+            while self.requests:
+                self._handle(self.requests.pop(0))
             if "supervisor" in roles and group.procs["supervisor"].poll() is not None:
                 break
             ended = status.phase in ("success", "failure", "aborted")
-            if ended and "supervisor" not in roles and exit_when_done:
+            if ended and "supervisor" not in roles and self.exit_when_done:
                 print(f"task ended: {status.phase}", flush=True)
                 break
             if not announced_end and ended:
@@ -346,29 +273,21 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
                 if n in group.procs and group.procs[n].poll() is not None
             ]
             if dead:
-                log.error("%s exited (see its log in %s); stopping the run", dead, folder)
+                log.error("%s exited (see its log in %s); stopping the run", dead, self.folder)
                 break
-            if time.monotonic() - last_print >= 1.0 and status:
-                s = status.latest
-                assert s is not None
-                modes = " ".join(f"{k}={v}" for k, v in sorted(s.modes.items()))
-                err = f"{s.tracking_error:.3f}" if s.tracking_error is not None else "-"
-                print(
-                    f"t={s.stamp:7.1f}s  phase={s.phase:<9} alive={s.robots_alive:<3} "
-                    f"{modes:<40} err={err}",
-                    flush=True,
-                )
+            if time.monotonic() - last_print >= 1.0 and status.latest is not None:
+                print(status_line(status.latest), flush=True)
                 last_print = time.monotonic()
-            if exit_when_done and time.monotonic() - t0 > sc.duration * 3 + 120:
+            if self.exit_when_done and time.monotonic() - t0 > self.sc.duration * 3 + 120:
                 log.error("wall-clock limit reached; stopping")
                 break
             stop.wait(0.1)
-        for entity in (sub, req_sub, ready):
-            entity.undeclare()
-    finally:
-        if "supervisor" not in roles and status.latest is not None:
-            last = status.latest
+
+    def _stop_all(self, session: zenoh.Session | None) -> None:
+        if "supervisor" not in self.roles and self.status.latest is not None:
+            last = self.status.latest
             print(f"last status: {last.phase} at t={last.stamp:.1f} s", flush=True)
+        group = self.group
         group.stop(["supervisor"], grace=10.0)
         group.stop([n for n in group.procs if n.startswith(("agent", "dashboard"))])
         group.stop(["world", "tracker"])
@@ -376,25 +295,45 @@ def launch(args: argparse.Namespace, sc: Scenario, host: dict[str, Any] | None =
         if session is not None:
             bus.close_quietly(session)
         group.stop(["router"])
-    if report.exists():
-        data = json.loads(report.read_text())
-        shown = (
-            "success",
-            "phase",
-            "t_first_closure",
-            "t_all_transport",
-            "t_success",
-            "rmse",
-            "overlaps",
-            "min_robot_gap",
-            "mode_regressions",
-            "sim_time",
-            "wall_time",
-        )
-        print(json.dumps({k: data.get(k) for k in shown}, indent=2))
-        print(f"report: {report}")
-        return 0 if data.get("success") else 1
-    if "supervisor" not in roles:
-        return 0 if status.phase == "success" else 1
-    print("no report was written (interrupted?)")
-    return 1
+
+    def _summary(self) -> int:
+        if self.report.exists():
+            data = json.loads(self.report.read_text())
+            print(json.dumps({k: data.get(k) for k in SUMMARY_KEYS}, indent=2))
+            print(f"report: {self.report}")
+            return 0 if data.get("success") else 1
+        if "supervisor" not in self.roles:
+            return 0 if self.status.phase == "success" else 1
+        print("no report was written (interrupted?)")
+        return 1
+
+
+# The run report's keys `swarm up` prints when the run ends.
+SUMMARY_KEYS = (
+    "success",
+    "phase",
+    "t_first_closure",
+    "t_all_transport",
+    "t_success",
+    "rmse",
+    "overlaps",
+    "min_robot_gap",
+    "mode_regressions",
+    "sim_time",
+    "wall_time",
+)
+
+
+def status_line(s: TaskStatus) -> str:
+    """The launcher's live line: time, phase, robots alive, their modes, the tracking error."""
+    modes = " ".join(f"{k}={v}" for k, v in sorted(s.modes.items()))
+    err = f"{s.tracking_error:.3f}" if s.tracking_error is not None else "-"
+    return f"t={s.stamp:7.1f}s  phase={s.phase:<9} alive={s.robots_alive:<3} {modes:<40} err={err}"
+
+
+def launch(options: UpOptions, sc: Scenario, host: dict[str, Any] | None = None) -> int:
+    """`swarm up` on this host: its plan from `options` over the `host` file, run to the end."""
+    launch_ = Launch(options, sc, host_plan(options, sc, host or {}))
+    stop = threading.Event()
+    bus.install_stop_handlers(stop)
+    return launch_.run(stop)

@@ -122,36 +122,21 @@ def processes_of(run: str) -> list[int]:
 
 
 def test_deployment_examples_are_valid(tmp_path):
-    import argparse
     from pathlib import Path
 
     from swarm.protocol.scarab_ros2 import ScarabConfig
-    from swarm.run.launcher import host_plan, load_host_config
+    from swarm.run.host_plan import UpOptions, host_plan, load_host_config
     from swarm.scenario.config import load_scenario
 
     deploy = Path(__file__).resolve().parents[2] / "deploy"
     assert ScarabConfig.load(deploy / "robot.toml") == ScarabConfig()  # it documents the defaults
-    args = argparse.Namespace(
-        run="demo",
-        no_dashboard=False,
-        port=None,
-        roles=None,
-        listen=None,
-        peers=None,
-        connect=None,
-        robot_keys=None,
-        hal=None,
-        hal_config=None,
-        ros2_config=None,
-        tracker_smoothing=None,
-    )
     plans = {}
     for path in sorted((deploy / "lab").glob("*.toml")):
         if path.name == "scenario.toml":
             continue
         host = load_host_config(path)
         sc = load_scenario(Path(host["scenario"]))
-        plans[path.stem] = host_plan(args, sc, host)
+        plans[path.stem] = host_plan(UpOptions(), sc, host)
         assert plans[path.stem].run == "lab" and plans[path.stem].hal == "scarab"
         assert Path(plans[path.stem].hal_config) == deploy / "robot.toml"
     assert plans["operator"].roles == ["router", "tracker", "supervisor", "dashboard"]
@@ -167,10 +152,8 @@ def test_deployment_examples_are_valid(tmp_path):
 
 
 def test_each_process_gets_its_own_credential(tmp_path):
-    import argparse
-
     from swarm.protocol import security
-    from swarm.run.launcher import host_plan, load_host_config
+    from swarm.run.host_plan import UpOptions, host_plan, load_host_config
     from swarm.scenario.config import Scenario
 
     path = tmp_path / "host.toml"
@@ -178,8 +161,7 @@ def test_each_process_gets_its_own_credential(tmp_path):
         'robot_keys = ["r01", "r02"]\ntracker_smoothing = 2\n'
         '[security]\nagents = "robot-{key}.toml"\nsupervisor = "/etc/swarm/supervisor.toml"\n'
     )
-    args = argparse.Namespace(run="demo", no_dashboard=True, port=None)
-    plan = host_plan(args, Scenario(), load_host_config(path))
+    plan = host_plan(UpOptions(no_dashboard=True), Scenario(), load_host_config(path))
     assert plan.env("agents", "r02") == {security.ENV: str(tmp_path / "robot-r02.toml")}
     assert plan.env("supervisor") == {security.ENV: "/etc/swarm/supervisor.toml"}
     assert plan.env("world") is None

@@ -170,7 +170,7 @@ def test_bad_security_files_name_the_file_and_the_key(tmp_path, text, match):
 
 
 def test_bad_host_files_name_the_file_and_the_key(tmp_path):
-    from swarm.run.launcher import load_host_config
+    from swarm.run.host_plan import load_host_config
 
     path = tmp_path / "host.toml"
     path.write_text("dashboard_port = 80.5\n")
