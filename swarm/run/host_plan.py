@@ -113,7 +113,7 @@ class UpOptions:
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> UpOptions:
-        """The options of `swarm up`'s parser (swarm/cli.py), by name."""
+        """The options of `swarm up`'s parser (swarm/cli/up.py), by name."""
 
         def listed(value: str | None) -> list[str] | None:
             return [v.strip() for v in value.split(",") if v.strip()] if value else None

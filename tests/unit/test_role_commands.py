@@ -1,5 +1,5 @@
 """`swarm up`'s child command lines (swarm/run/launcher.py) are made in one place and parsed by
-the real parser: an option renamed in swarm/cli.py fails here, not in a lab."""
+the real parser: an option renamed in swarm/cli/ fails here, not in a lab."""
 
 from pathlib import Path
 

@@ -1,0 +1,256 @@
+"""One process per role: params, router, world, tracker, agent, supervisor, dashboard."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import uuid
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from swarm.cli.options import common_options, scarab_config, scenario_from
+from swarm.log import configure
+from swarm.protocol import bus, zenoh_config
+
+if TYPE_CHECKING:
+    from swarm.hal.base import RobotHAL
+
+log = logging.getLogger("swarm.cli")
+
+
+def _params(args: argparse.Namespace) -> int:
+    from swarm.control.params import ControllerParams
+
+    print(json.dumps(ControllerParams().as_dict(), indent=2))
+    return 0
+
+
+def _router(args: argparse.Namespace) -> int:
+    configure("router", level=args.log_level)
+    return bus.run_router(args.listen or None, args.peer or None, args.config)
+
+
+def _world(args: argparse.Namespace) -> int:
+    from swarm.sim.floor import build_world
+    from swarm.sim.roster import Roster
+    from swarm.sim.server import ServeOptions, WorldServer
+
+    configure("world", level=args.log_level)
+    sc = scenario_from(args)
+    shape = sc.shape()
+    cage = sc.cage()
+    world, spawn = build_world(sc, arena=args.arena)
+    centre = (sc.object_x, sc.object_y)
+    with bus.role_session(args.connect, "world") as (session, stop):
+        server = WorldServer(
+            session,
+            bus.Keys(args.run),
+            world,
+            Roster(
+                spawn,
+                (*centre, cage.radius + sc.spawn_inner, cage.radius + sc.spawn_outer),
+                # A real robot whose agent is gone still stands on the floor, motors stopped.
+                remove_departed=(args.departed or ("keep" if args.ros2 is not None else "remove"))
+                == "remove",
+            ),
+            ServeOptions(
+                clock=sc.clock,
+                expected_robots=sc.robots if sc.clock == "lockstep" else 0,
+                lockstep_timeout=args.lockstep_timeout,
+                supervised=args.supervised,
+                ros2=scarab_config(args.ros2) if args.ros2 is not None else None,
+                publish_truth=not args.no_truth,
+                latency_min_robots=args.latency_min_robots,
+            ),
+        )
+        log.info(
+            "world up: %s, %d robots expected, clock %s, seed %d",
+            shape.name,
+            sc.robots,
+            sc.clock,
+            sc.seed,
+        )
+        try:
+            server.run(stop)
+        finally:
+            if args.latency_report:
+                Path(args.latency_report).write_text(json.dumps(server.meter.report()))
+    return 0
+
+
+def _tracker(args: argparse.Namespace) -> int:
+    from swarm.sim.floor import world_info
+    from swarm.sim.tracker import TrackerBridge
+
+    configure("tracker", level=args.log_level)
+    sc = scenario_from(args)
+    info = world_info(sc.shape(), sc.params().robot_radius, "realtime", sc.seed)
+    with bus.role_session(args.connect, "tracker") as (session, stop):
+        bridge = TrackerBridge(
+            session,
+            bus.Keys(args.run),
+            scarab_config(args.ros2),
+            info,
+            rate=args.rate,
+            smoothing=args.smoothing,
+        )
+        bridge.run(stop)
+    return 0
+
+
+def _agent(args: argparse.Namespace) -> int:
+    from swarm.robot.agent import Agent
+    from swarm.scenario.config import Scenario
+
+    key = args.key or uuid.uuid4().hex[:10]
+    configure("agent", key, args.log_level)
+    sc = Scenario(**{}) if not args.scenario else scenario_from(args)
+    params = sc.params()
+    with bus.role_session(args.connect, f"agent {key}") as (session, stop):
+        if args.hal == "simulated":
+            from swarm.hal.simulated import SimulatedHAL
+
+            hal: RobotHAL = SimulatedHAL(session, bus.Keys(args.run), key)
+        else:
+            from swarm.hal.scarab import ScarabHAL
+
+            hal = ScarabHAL(session, bus.Keys(args.run), key, scarab_config(args.hal_config))
+        agent = Agent(session, bus.Keys(args.run), hal, params, state_cells=sc.state_cells)
+        try:
+            agent.run(stop)
+        finally:
+            agent.close()
+    return 0
+
+
+def _supervisor(args: argparse.Namespace) -> int:
+    from swarm.supervisor.node import Supervisor
+    from swarm.supervisor.report import write_report, write_trace
+    from swarm.supervisor.setup import supervisor_setup
+
+    configure("supervisor", level=args.log_level)
+    sc = scenario_from(args)
+    with bus.role_session(args.connect, "supervisor") as (session, stop):
+        sup = Supervisor(
+            session,
+            bus.Keys(args.run),
+            **supervisor_setup(sc),
+            autostart=not args.wait_start,
+            trace=bool(args.trace),
+        )
+
+        def report() -> None:
+            if args.report:
+                write_report(Path(args.report), sc, sup.results())
+            if args.trace and sup.core.trace is not None:
+                write_trace(Path(args.trace), sup.core.trace)
+
+        sup.run(stop, linger=1.0 if args.exit_when_done else float("inf"), on_done=report)
+        report()
+    return 0
+
+
+def _dashboard(args: argparse.Namespace) -> int:
+    from dashboard.app import Dashboard
+
+    configure("dashboard", level=args.log_level)
+    with bus.role_session(args.connect, "dashboard") as (session, stop):
+        Dashboard(session, bus.Keys(args.run), host=args.host, port=args.port).run(stop)
+    return 0
+
+
+def add_role_commands(sub: argparse._SubParsersAction) -> None:
+    """One process per role: params, router, world, tracker, agent, supervisor, dashboard."""
+    p = sub.add_parser("params", help="print the controller's default parameters as JSON")
+    p.set_defaults(handler=_params)
+
+    p = sub.add_parser("router", help="run a Zenoh router")
+    p.add_argument(
+        "--listen", action="append", help=f"endpoint (repeatable; {zenoh_config.DEFAULT_ENDPOINT})"
+    )
+    p.add_argument("--peer", action="append", help="another host's router to connect to")
+    p.add_argument(
+        "--config",
+        help="a Zenoh router config file (json5) to start from (default $ZENOH_ROUTER_CONFIG_URI);"
+        " --listen and --peer go over it",
+    )
+    p.add_argument("--log-level", default="INFO")
+    p.set_defaults(handler=_router)
+
+    p = sub.add_parser("world", help="run the physics world server")
+    common_options(p)
+    p.add_argument("--arena", type=float, help="side of a walled square arena (m)")
+    p.add_argument("--lockstep-timeout", type=float, default=5.0)
+    p.add_argument(
+        "--supervised",
+        action="store_true",
+        help="lockstep: also wait for the supervisor's ack each tick (deterministic)",
+    )
+    p.add_argument(
+        "--ros2",
+        nargs="?",
+        const="",
+        metavar="CONFIG",
+        help="serve the robots as the SCARAB's ROS 2 topics (realtime; optional TOML config)",
+    )
+    p.add_argument(
+        "--latency-report", help="at exit, write control latency and delivery (JSON) here"
+    )
+    p.add_argument(
+        "--latency-min-robots",
+        type=int,
+        default=0,
+        metavar="N",
+        help="count latencies only while at least N robots are on the floor",
+    )
+    p.add_argument(
+        "--no-truth",
+        action="store_true",
+        help="with --ros2: publish no ground truth (a `swarm tracker` makes it, as in a lab)",
+    )
+    p.add_argument(
+        "--departed",
+        choices=["remove", "keep"],
+        help="a robot whose liveliness token goes: its body is removed (default) or stays, "
+        "stopped by the motor watchdog (default with --ros2, as a real robot would)",
+    )
+    p.set_defaults(handler=_world)
+
+    p = sub.add_parser(
+        "tracker", help="real robots: the run's truth from motion capture (ROS 2), for judging"
+    )
+    common_options(p)
+    p.add_argument("--ros2", metavar="CONFIG", help="ROS 2 config (TOML): layout and topics")
+    p.add_argument("--rate", type=float, default=20.0, help="truth messages per second")
+    p.add_argument(
+        "--smoothing",
+        type=float,
+        default=0.0,
+        help="report the object's position averaged over this many seconds (noisy trackers)",
+    )
+    p.set_defaults(handler=_tracker)
+
+    p = sub.add_parser("agent", help="run one robot's agent")
+    common_options(p)
+    p.add_argument("--hal", choices=["simulated", "scarab"], default="simulated")
+    p.add_argument(
+        "--hal-config",
+        help="scarab: the robot's ROS 2 config (TOML: namespace, [ros2], [topics], [limits])",
+    )
+    p.add_argument("--key", help="bus key (default: random)")
+    p.set_defaults(handler=_agent)
+
+    p = sub.add_parser("supervisor", help="run the supervisor")
+    common_options(p)
+    p.add_argument("--report", help="write the run report (JSON) here at the end")
+    p.add_argument("--trace", help="write the per-tick trace (JSON) here at the end")
+    p.add_argument("--wait-start", action="store_true", help="start idle; wait for a start flag")
+    p.add_argument("--exit-when-done", action="store_true")
+    p.set_defaults(handler=_supervisor)
+
+    p = sub.add_parser("dashboard", help="run the web dashboard for a run")
+    common_options(p, scenario=False)
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--port", type=int, default=8080)
+    p.set_defaults(handler=_dashboard)

@@ -1,0 +1,64 @@
+"""`swarm up`: every role of a host, stopped by PID."""
+
+from __future__ import annotations
+
+import argparse
+
+from swarm.cli.options import common_options, scenario_from
+from swarm.log import configure
+
+
+def _up(args: argparse.Namespace) -> int:
+    from swarm.run.host_plan import UpOptions, load_host_config
+    from swarm.run.launcher import launch
+
+    configure("up", level=args.log_level)
+    host = load_host_config(args.host_config) if args.host_config else {}
+    if not args.scenario and "scenario" in host:
+        args.scenario = host["scenario"]
+    sc = scenario_from(args)
+    if sc.robots:  # 0: robots join later (swarm join)
+        sc.check_team()
+    return launch(UpOptions.from_args(args), sc, host)
+
+
+def add_up_command(sub: argparse._SubParsersAction) -> None:
+    """`swarm up`: every role of a host, stopped by PID."""
+    p = sub.add_parser("up", help="launch router, world, supervisor and N agents")
+    common_options(p)
+    p.add_argument("--report", help="write the run report (JSON) here")
+    p.add_argument("--trace", help="write the per-tick trace (JSON) here")
+    p.add_argument("--runs-dir", default="runs")
+    p.add_argument("--port", type=int, help="router port (default: a free one)")
+    p.add_argument("--no-dashboard", action="store_true")
+    p.add_argument(
+        "--no-record", action="store_true", help="do not record the run (default: RUNS/RUN/bag)"
+    )
+    p.add_argument("--dashboard-port", type=int, default=8080)
+    p.add_argument(
+        "--wait-start",
+        action="store_true",
+        help="the supervisor waits for Start (from the dashboard)",
+    )
+    p.add_argument(
+        "--exit-when-done",
+        action="store_true",
+        help="with the dashboard too, stop everything when the task ends",
+    )
+    p.add_argument(
+        "--host-config",
+        help="this host's part of a multi-host deployment (TOML; see docs/DEPLOYMENT.md)",
+    )
+    p.add_argument(
+        "--roles",
+        help="comma-separated: router,world|tracker,supervisor,agents,dashboard "
+        "(default: all but tracker)",
+    )
+    p.add_argument("--listen", action="append", help="this host's router endpoint (repeatable)")
+    p.add_argument("--peer", dest="peers", action="append", help="another host's router")
+    p.add_argument("--robot-keys", help="comma-separated keys of this host's robots")
+    p.add_argument("--hal", choices=["simulated", "scarab"], help="agents' HAL (scarab: ROS 2)")
+    p.add_argument("--hal-config", help="scarab: the robots' ROS 2 configuration (TOML)")
+    p.add_argument("--ros2-config", help="the world's ROS 2 face configuration (TOML)")
+    p.add_argument("--tracker-smoothing", type=float, help="tracker role: its --smoothing (s)")
+    p.set_defaults(handler=_up, connect=None)
