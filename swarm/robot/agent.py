@@ -3,44 +3,30 @@
 The loop is Fig. 3: sense (HAL frame, neighbours' published states, the broadcast task) → decide
 (mode rules, quorum, closure, eq 14) → act (v, ω to the HAL) → tell (publish own state).
 
-`AgentCore` is that loop without I/O; `Agent` feeds it from Zenoh and a HAL, and the in-process
-runner (`swarm/run/inprocess.py`) feeds the very same core directly.
+`AgentCore` (swarm/robot/core.py) is that loop without I/O; `Agent` here feeds it from Zenoh
+and a HAL, and the in-process runner (`swarm/run/inprocess.py`) feeds the very same core.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 
 import msgspec
 import numpy as np
 import zenoh
 
-from swarm.control.cage import Cage
-from swarm.control.controller import CagingController, Decision, NeighbourStates
-from swarm.control.modes import Mode
 from swarm.control.params import ControllerParams
-from swarm.control.reference import LocalReference
 from swarm.hal.base import RobotHAL
 from swarm.protocol import bus
 from swarm.protocol.messages import RobotState, SensorFrame, Task, encode
+from swarm.robot.core import AgentCore
 
 log = logging.getLogger("swarm.agent")
 
-STALE_PERIODS = 3  # trap 6: drop neighbours silent for longer than this many control periods
 LOCKSTEP_WAIT_S = 2.0
-TASKS_KEPT = 16
-
-
-@dataclass
-class _Heard:
-    state: RobotState
-    received: float
-    previous: RobotState | None = None  # lockstep may need the state one tick older
 
 
 class StepCost:
@@ -66,175 +52,6 @@ class StepCost:
             f"{self.steps} control steps; CPU per step (µs, p50 / p99 of the last "
             f"{len(self.decide)}): decide {decide[0]:.0f} / {decide[1]:.0f}, "
             f"tell {tell[0]:.0f} / {tell[1]:.0f}"
-        )
-
-
-class AgentCore:
-    """Fig. 3 for one robot, without I/O: tasks and neighbour states in, state and (v, ω) out.
-
-    Not thread-safe: `Agent` serialises the calls.
-    """
-
-    def __init__(self, key: str, params: ControllerParams | None = None) -> None:
-        self.key = key
-        self.params = params or ControllerParams()
-        self.controller = CagingController(self.params)
-        self.own_reference = LocalReference(self.params)
-        self.task: Task | None = None
-        self.cage: Cage | None = None
-        self._tasks: dict[int, tuple[Task, Cage]] = {}  # recent tasks by seq (lockstep picks one)
-        self.heard: dict[str, _Heard] = {}
-        self._fresh = bus.FreshnessBook("RobotState")  # per neighbour, by its state's seq
-        self._task_fresh = bus.freshness("Task")
-        self._seq = 0
-        self._last_flag = "idle"
-
-    # --- inputs ------------------------------------------------------------------------------
-
-    def accept_task(self, task: Task, source: str | None = None) -> str | None:
-        """Take a broadcast task from `source` (its publisher, `bus.source_of`); returns why it
-        was rejected, or None (also for a repeat)."""
-        if task.object.d_max < task.object.d_min:
-            return "d_max < d_min"
-        why = self._task_fresh.check(task.seq, source)
-        if why is not None:
-            return why
-        if self.task is not None and task.seq == self.task.seq:
-            return None  # the supervisor's periodic re-broadcast
-        try:
-            cage = Cage.for_object(
-                task.object.d_min,
-                task.object.d_max,
-                task.object.eps,
-                self.params,
-                task.object.enclosing_radius,
-            )
-        except ValueError as exc:
-            return str(exc)
-        self.task, self.cage = task, cage
-        self._tasks[task.seq] = (task, cage)
-        for old in sorted(self._tasks)[:-TASKS_KEPT]:
-            del self._tasks[old]
-        return None
-
-    def task_for(self, task_seq: int) -> tuple[Task | None, Cage | None]:
-        """The newest task not newer than `task_seq` (0: the newest there is)."""
-        if task_seq == 0:
-            return self.task, self.cage
-        usable = [seq for seq in self._tasks if seq <= task_seq]
-        if not usable:
-            return self.task, self.cage
-        return self._tasks[max(usable)]
-
-    def hear(
-        self, robot: str, state: RobotState, received: float, source: str | None = None
-    ) -> str | None:
-        """A neighbour's published state from `source` (its publisher); returns why it is not
-        news, or None."""
-        if robot == self.key:
-            return "own state"
-        prev = self.heard.get(robot)
-        if prev is not None and state.seq == prev.state.seq and state == prev.state:
-            return None  # the same message by a second subscription (neighbour cells)
-        why = self._fresh.check(robot, state.seq, source)
-        if why is not None:
-            return why
-        self.heard[robot] = _Heard(state, received, prev.state if prev else None)
-        return None
-
-    def forget(self, robot: str) -> None:
-        """A neighbour's liveliness token went away: if it comes back, it starts fresh."""
-        self.heard.pop(robot, None)
-        self._fresh.forget(robot)
-
-    def missing(self, frame: SensorFrame) -> list[str]:
-        """Lockstep: robots the frame expects whose state for the previous tick is not in."""
-        want = frame.tick - 1
-        return [k for k in frame.expect if k not in self.heard or self.heard[k].state.tick < want]
-
-    # --- Fig. 3 ------------------------------------------------------------------------------
-
-    def step(
-        self, frame: SensorFrame, task: Task | None, cage: Cage | None
-    ) -> tuple[RobotState, tuple[float, float] | None]:
-        """One control period: this robot's state to publish and (v, ω), or None to stop."""
-        p = self.params
-        theta = frame.pose.theta
-        q = np.array(
-            [frame.pose.x + p.offset * math.cos(theta), frame.pose.y + p.offset * math.sin(theta)]
-        )
-        if task is None or cage is None or frame.object is None or task.flag in ("idle", "abort"):
-            if task is not None and task.flag != self._last_flag and task.flag == "abort":
-                log.info("abort: motors stopped")
-            if task is not None and task.flag == "abort":
-                self.controller.reset()
-                self.own_reference.reset()
-            self._last_flag = task.flag if task is not None else "idle"
-            return self._state(frame, q, theta, None), None
-        self._last_flag = task.flag
-        neighbours = self.neighbours(frame, q)
-        observed = np.array([frame.object.x, frame.object.y])
-        c_ref, c_dot = self.own_reference.reference(task.trajectory, frame.stamp, observed, cage)
-        try:
-            decision = self.controller.step(
-                q,
-                theta,
-                observed,
-                cage,
-                neighbours,
-                reference=c_ref,
-                reference_velocity=c_dot,
-                global_closure=task.global_closure,
-                holding=self.own_reference.holding,
-            )
-        except ValueError as exc:
-            log.error("controller rejected its input (%s); motors stopped this period", exc)
-            return self._state(frame, q, theta, None), None
-        return self._state(frame, q, theta, decision), (decision.v, decision.w)
-
-    def neighbours(self, frame: SensorFrame, q: np.ndarray) -> NeighbourStates:
-        """Fresh neighbours' last states, in range, sorted by position (order-independent sums)."""
-        oldest = frame.stamp - STALE_PERIODS * frame.dt - 1e-9
-        qx, qy = q.tolist()
-        rows = []
-        for robot, heard in list(self.heard.items()):
-            s = heard.state
-            if frame.lockstep and s.tick >= frame.tick:
-                # Already from this tick: not every robot would have seen it yet.
-                if heard.previous is None or heard.previous.tick >= frame.tick:
-                    continue
-                s = heard.previous
-            if s.stamp < oldest:
-                if s.stamp < oldest - 10.0:
-                    del self.heard[robot]
-                continue
-            if math.hypot(s.x - qx, s.y - qy) > self.params.sensing_radius:
-                continue
-            rows.append((robot, s.x, s.y, s.mode, s.quorum))
-        rows.sort(key=lambda r: (r[1], r[2], r[0]))
-        return NeighbourStates.from_rows(rows)
-
-    def _state(
-        self, frame: SensorFrame, q: np.ndarray, theta: float, decision: Decision | None
-    ) -> RobotState:
-        self._seq += 1
-        vx, vy = (float(decision.u[0]), float(decision.u[1])) if decision else (0.0, 0.0)
-        return RobotState(
-            seq=self._seq,
-            tick=frame.tick,
-            stamp=frame.stamp,
-            x=float(q[0]),
-            y=float(q[1]),
-            theta=theta,
-            vx=vx,
-            vy=vy,
-            mode=int(decision.mode) if decision else int(Mode.APPROACH),
-            quorum=int(decision.quorum) if decision else 0,
-            closure=bool(decision.closure) if decision else False,
-            battery=frame.power.charge,
-            i_plus=decision.i_plus if decision else None,
-            i_minus=decision.i_minus if decision else None,
-            regressions=dict(self.controller.regressions),  # type: ignore[arg-type]
         )
 
 

@@ -22,7 +22,7 @@ from typing import Any
 
 from swarm.protocol import bus
 from swarm.protocol.messages import MotorCommand, MotorLimits, RobotState, Task, encode
-from swarm.robot.agent import AgentCore
+from swarm.robot.core import AgentCore
 from swarm.scenario.config import Scenario
 from swarm.sim.floor import build_world, sensor_frames
 from swarm.supervisor.core import SupervisorCore
