@@ -19,6 +19,7 @@ def _value(text: str) -> object:
 
 
 def _experiment(args: argparse.Namespace) -> int:
+    from swarm.run import batch
     from swarm.run import experiments as ex
     from swarm.run.results import write_outputs
 
@@ -120,12 +121,12 @@ def _experiment(args: argparse.Namespace) -> int:
     elif args.format:  # report --format csv|parquet: one row per trial
         from swarm.run.results import write_trials
 
-        rows = ex.load_results(out / "results.jsonl")
+        rows = batch.load_results(out / "results.jsonl")
         written = write_trials(rows, out / f"trials.{args.format}", args.format)
         print(f"{written}: {len(rows)} trials")
         return 0
     else:  # report: tables and figures again from what the results file holds
-        rows = ex.load_results(out / "results.jsonl")
+        rows = batch.load_results(out / "results.jsonl")
         experiment = rows[0]["experiment"] if rows else ""
         if experiment.startswith("sweep-"):
             parameter = experiment.removeprefix("sweep-")
@@ -141,7 +142,7 @@ def _experiment(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, interrupt)
     signal.signal(signal.SIGINT, interrupt)
     try:
-        rows = ex.run_batch(
+        rows = batch.run_batch(
             trials,
             out,
             args.workers,

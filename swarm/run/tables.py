@@ -276,7 +276,7 @@ def sweeps_summary(folder: Path, defaults: dict[str, Any]) -> str:
 
 def _from_file(table: Callable[[list[Row]], str]) -> Callable[[Path], str]:
     def make(path: Path) -> str:
-        from swarm.run.experiments import load_results
+        from swarm.run.batch import load_results
 
         if not path.is_file():
             raise ValueError(f"no results file {path}")

@@ -9,6 +9,7 @@ import time
 
 import pytest
 
+from swarm.run import batch
 from swarm.run import experiments as ex
 from swarm.run.stats import wilson
 from swarm.run.tables import sweeps_summary, table2_markdown
@@ -130,12 +131,12 @@ def test_table2_smoke_run_resumes_after_interruption(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    first = ex.load_results(results)
+    first = batch.load_results(results)
     assert 1 <= len(first) < 4, "interrupted after the first trial, before the last"
 
     done = subprocess.run(_experiment(out), capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stdout + done.stderr
-    rows = ex.load_results(results)
+    rows = batch.load_results(results)
     assert len(rows) == 4 and len({r["id"] for r in rows}) == 4
     assert {r["id"] for r in first} <= {r["id"] for r in rows}  # nothing lost, nothing redone
     for r in rows:
@@ -170,7 +171,7 @@ def test_table3_smoke_writes_table_and_figures(tmp_path):
         timeout=170,
     )
     assert done.returncode == 0, done.stdout + done.stderr
-    rows = ex.load_results(out / "results.jsonl")
+    rows = batch.load_results(out / "results.jsonl")
     assert sorted((r["labels"]["trajectory"], r["labels"]["closure"]) for r in rows) == [
         ("linear", "global"),
         ("linear", "local"),
@@ -250,7 +251,7 @@ def test_experiment_trials_can_be_recorded_one_bag_each(tmp_path):
         *("--rows", "alone", "--out", str(out), "--no-progress", "--record"),
     ]
     subprocess.run(command, capture_output=True, timeout=200, check=True)
-    rows = ex.load_results(out / "results.jsonl")
+    rows = batch.load_results(out / "results.jsonl")
     bags = sorted((out / "bags").iterdir())
     assert [b.name for b in bags] == sorted(r["id"] for r in rows)
     assert all((b / "metadata.yaml").exists() for b in bags)

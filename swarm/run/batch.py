@@ -1,0 +1,191 @@
+"""Running a batch of trials: in parallel, resumable, nothing lost to a crash or Ctrl-C.
+
+Each trial is run by the in-process runner (the real agent, world and supervisor code, in
+lockstep). Finished trials are appended to `results.jsonl`, one run report per line, as they
+complete, so an interrupted batch resumes where it stopped; `batches.jsonl` records each batch's
+machine, commit, seed block and wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from swarm.run.experiments import SEED_BLOCKS, Trial
+from swarm.scenario.config import Scenario
+
+
+def run_trial(trial: Trial, traces: Path | None = None, bags: Path | None = None) -> dict[str, Any]:
+    """Run one trial in this process; its run report plus the trial's id and labels. With
+    `bags`, the trial is recorded as a bag in BAGS/<trial id> (docs/RECORDING.md)."""
+    from swarm.run.inprocess import run_inprocess
+    from swarm.supervisor.report import run_report, write_trace
+
+    sc = Scenario(**trial.scenario)
+    if bags is None:
+        results, trace = run_inprocess(sc, trace=trial.trace, scans=False)
+    else:
+        from swarm.record.bag import BagWriter
+
+        bag = bags / trial.id
+        if bag.exists():  # a trial that crashed mid-run: its bag starts again
+            shutil.rmtree(bag)
+        writer = BagWriter(bag, "run", sc.params().robot_radius)
+        start_ns = time.time_ns()
+        try:
+            results, trace = run_inprocess(
+                sc,
+                trace=trial.trace,
+                scans=False,
+                tap=lambda key, t, payload: writer.record(key, start_ns + round(t * 1e9), payload),
+            )
+        finally:
+            writer.close()
+    if trace is not None and traces is not None:
+        write_trace(traces / f"{trial.id}.json", trace)
+    return {
+        "id": trial.id,
+        "experiment": trial.experiment,
+        "labels": trial.labels,
+        **run_report(sc, results),
+    }
+
+
+def _guarded_trial(
+    job: tuple[Trial, Path | None, Path | None],
+) -> tuple[Trial, dict[str, Any] | None, str]:
+    """A worker's call: a crashed trial comes back as an error instead of ending the batch."""
+    trial, traces, bags = job
+    try:
+        return trial, run_trial(trial, traces, bags), ""
+    except Exception as exc:
+        return trial, None, repr(exc)
+
+
+def load_results(path: Path) -> list[dict[str, Any]]:
+    """The run reports in a results file; a torn last line (killed mid-write) is skipped."""
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return rows
+
+
+def _append(path: Path, row: dict[str, Any]) -> None:
+    with path.open("a") as f:
+        f.write(json.dumps(row, default=str) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def machine() -> dict[str, Any]:
+    """Where a batch ran (every figure says which machine it came from)."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return {
+        "host": platform.node(),
+        "cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "commit": commit,
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+    }
+
+
+def run_batch(
+    trials: list[Trial],
+    folder: Path,
+    workers: int | None = None,
+    progress: bool = True,
+    seeds: str | None = None,
+    record: bool = False,
+) -> list[dict[str, Any]]:
+    """Run every trial not yet in FOLDER/results.jsonl, `workers` at a time; returns all rows.
+    With `record`, each trial run now is recorded in FOLDER/bags/<trial id>.
+
+    Each finished trial is appended as it completes; a second call with the same trials only
+    runs what is missing (resume). Batch wall times go to FOLDER/batches.jsonl.
+    """
+    from tqdm import tqdm
+
+    folder.mkdir(parents=True, exist_ok=True)
+    results = folder / "results.jsonl"
+    traces = folder / "traces"
+    traces.mkdir(exist_ok=True)
+    bags = folder / "bags" if record else None
+    if bags is not None:
+        bags.mkdir(exist_ok=True)
+    wanted = {t.id for t in trials}
+    done = {row["id"] for row in load_results(results)}
+    todo = [t for t in trials if t.id not in done]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    where = machine()  # at the start: the commit whose code the workers run
+    t0 = time.monotonic()
+    bar = tqdm(
+        total=len(trials),
+        initial=len(trials) - len(todo),
+        desc=trials[0].experiment if trials else "batch",
+        unit="trial",
+        disable=not progress,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    failures = 0
+    ok = sum(1 for r in load_results(results) if r["id"] in wanted and r["success"])
+    # Spawned workers: no state (or Zenoh runtime, whose threads do not survive a fork) inherited
+    # from this process.
+    # Leaving the `with` terminates them, so Ctrl-C stops a batch at once; finished trials stay.
+    ran = 0
+    interrupted = True
+    try:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            try:
+                for trial, row, error in pool.imap_unordered(
+                    _guarded_trial, [(t, traces, bags) for t in todo]
+                ):
+                    if row is None:
+                        failures += 1
+                        print(f"trial {trial.id} crashed: {error}", file=sys.stderr)
+                        continue
+                    _append(results, row)
+                    ran += 1
+                    ok += bool(row["success"])
+                    bar.update(1)
+                    bar.set_postfix(ok=ok)
+            finally:
+                bar.close()
+        interrupted = False
+    finally:
+        # Recorded even when interrupted: the trials it appended ran on this commit.
+        _append(
+            folder / "batches.jsonl",
+            {
+                "experiment": trials[0].experiment if trials else "",
+                "trials": len(trials),
+                "ran": ran,
+                "crashed": failures,
+                "interrupted": interrupted,
+                "workers": workers,
+                "seeds": seeds,  # the seed block (SEED_BLOCKS) the trials drew from
+                "seed_base": SEED_BLOCKS.get(seeds or ""),
+                "wall_time": time.monotonic() - t0,
+                "machine": where,
+            },
+        )
+    return [r for r in load_results(results) if r["id"] in wanted]
