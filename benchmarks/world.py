@@ -27,7 +27,8 @@ from swarm.protocol import bus, zenoh_config
 from swarm.protocol.messages import Pose2D, RobotState, WorldTruth, encode
 from swarm.run.processes import ProcessGroup, free_port
 from swarm.scenario.shapes import torus
-from swarm.sim.physics import World, WorldConfig, spawn_poses
+from swarm.sim.floor import spawn_poses
+from swarm.sim.physics import World, WorldConfig
 
 
 def per_step_costs(n: int, steps: int = 100) -> tuple[float, float, float]:

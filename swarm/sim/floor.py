@@ -9,7 +9,8 @@ import math
 from swarm.protocol.messages import Pose2D, SensorFrame, WorldInfo
 from swarm.scenario.config import EXPECT_RADIUS, START_GAP, Scenario
 from swarm.scenario.shapes import ObjectShape
-from swarm.sim.physics import SensorSpec, World, WorldConfig, spawn_poses
+from swarm.scenario.streams import Streams
+from swarm.sim.physics import SensorSpec, World, WorldConfig
 
 
 def world_info(shape: ObjectShape, robot_radius: float, clock: str, seed: int) -> WorldInfo:
@@ -111,4 +112,34 @@ def initial_spawn(
         cage_radius + outer,
         2 * element_radius + START_GAP,
         seed,
+    )
+
+
+def spawn_poses(
+    count: int,
+    centre: tuple[float, float],
+    r_inner: float,
+    r_outer: float,
+    min_separation: float,
+    seed: int,
+) -> list[Pose2D]:
+    """Uniform starts in an annulus with a minimum separation and random headings (E1 setup),
+    from the seed's `spawn` stream."""
+    if count < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    if not 0 <= r_inner < r_outer:
+        raise ValueError(f"need 0 <= r_inner < r_outer, got {r_inner}, {r_outer}")
+    rng = Streams(seed).rng("spawn")
+    poses: list[Pose2D] = []
+    for _ in range(200_000):
+        if len(poses) == count:
+            return poses
+        rad = math.sqrt(rng.uniform(r_inner**2, r_outer**2))
+        ang = rng.uniform(0, 2 * math.pi)
+        x, y = centre[0] + rad * math.cos(ang), centre[1] + rad * math.sin(ang)
+        if all(math.hypot(x - p.x, y - p.y) >= min_separation for p in poses):
+            poses.append(Pose2D(x, y, rng.uniform(-math.pi, math.pi)))
+    raise ValueError(
+        f"cannot place {count} robots {min_separation} m apart in the annulus "
+        f"[{r_inner}, {r_outer}] m"
     )
