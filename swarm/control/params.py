@@ -104,14 +104,13 @@ class ControllerParams:
     endgame_gain: float = 0.1  # k (1/s)
     endgame_limit: float = 0.5  # λ
     endgame_deadband: float = 0.5
-    # Deviation (named, off by default): once the path is done, a robot whose view of the object
-    # lies farther than `endgame_recapture` r_cage from its own centre (the object has left the
-    # ring) moves its centre onto the object; the end-game then carries it back to the goal.
-    endgame_recapture: float | None = None
-    # Deviation (named, off by default): the same recapture while the path is under way. A robot
-    # whose view of the object lies farther than `transport_recapture` r_cage from its centre
-    # moves its centre onto the object; the offset then returns to the path at `endgame_gain`.
-    transport_recapture: float | None = None
+    # Deviations (named, on by default): recapture. A robot whose view of the object lies farther
+    # than this many r_cage from its own centre (the object has left the ring) moves its centre
+    # onto the object: `endgame_recapture` once the path is done (the end-game then carries it
+    # back to the goal), `transport_recapture` while it is under way (the offset then returns to
+    # the path at `endgame_gain`). None: off (the paper's robots never look for the object again).
+    endgame_recapture: float | None = 1.0
+    transport_recapture: float | None = 1.0
     # Deviation (named, off by default): the hold orbit gain also while the local governor has
     # stopped this robot's clock (a ring that spins while it waits carries the object around).
     governor_hold_orbit: bool = False

@@ -68,7 +68,8 @@ class LocalReference:
 
     @property
     def adapts(self) -> bool:
-        return self.params.local_governor or self.params.endgame != "off"
+        p = self.params
+        return p.local_governor or p.endgame != "off" or p.transport_recapture is not None
 
     @property
     def holding(self) -> bool:
@@ -99,8 +100,7 @@ class LocalReference:
         if p.local_governor:
             c, _ = reference_at(traj, self.tau)
             assert c is not None
-            if p.transport_recapture is not None and not path_done(traj, self.tau):
-                self._recapture(c, dt, cage, p.transport_recapture)
+            self._recapture(traj, c, dt, cage)
             error = float(np.hypot(*(c + self.offset - self._view())))
             rate = governor_rate(error, cage.radius, p)
             self._waiting = rate == 0.0 and p.governor_hold_orbit
@@ -110,12 +110,14 @@ class LocalReference:
         else:
             self.tau = shared
             c, c_dot = reference(traj, now)
+            assert c is not None
+            self._recapture(traj, c, dt, cage)
         assert c is not None
         if not path_done(traj, self.tau):
             return c + self.offset, c_dot
         self._holding = True
         if p.endgame == "off":
-            return c, c_dot
+            return c + self.offset, c_dot  # the paper's robots stop where the path ends
         goal = final_point(traj)
         assert goal is not None
         self._integrate(goal, dt, cage)
@@ -139,9 +141,12 @@ class LocalReference:
         assert self._filtered is not None
         return self._filtered
 
-    def _recapture(self, c: Array, dt: float, cage: Cage, beyond: float) -> None:
-        """Under way: onto an object beyond `beyond` r_cage of this robot's centre c + offset,
-        else the offset returns to the path at `endgame_gain`."""
+    def _recapture(self, traj: Trajectory, c: Array, dt: float, cage: Cage) -> None:
+        """Under way (`transport_recapture`): onto an object beyond that many r_cage of this
+        robot's centre c + offset, else the offset returns to the path at `endgame_gain`."""
+        beyond = self.params.transport_recapture
+        if beyond is None or path_done(traj, self.tau):
+            return
         view = self._view()
         if float(np.hypot(*(view - c - self.offset))) > beyond * cage.radius:
             self.offset = view - c

@@ -114,10 +114,11 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "local_governor=off": ({"local_governor": False}, {}),  # c(t) as broadcast
     "spacing_gain=0": ({"spacing_gain": 0.0}, {}),  # eqs 12-13 alone space the ring
     "gain_orbit_hold=off": ({"gain_orbit_hold": None}, {}),  # K_T of TRANSPORT at the goal too
-    "endgame_recapture=1": ({"endgame_recapture": 1.0}, {}),  # a switch beside the defaults
-    "transport_recapture=1": ({"transport_recapture": 1.0}, {}),
-    "recapture=1": ({"endgame_recapture": 1.0, "transport_recapture": 1.0}, {}),  # both
-    "governor_hold_orbit=on": ({"governor_hold_orbit": True}, {}),
+    # Recapture, after the path and under way (the paper's robots never look again).
+    "recapture=off": ({"endgame_recapture": None, "transport_recapture": None}, {}),
+    "endgame_recapture=off": ({"endgame_recapture": None}, {}),
+    "transport_recapture=off": ({"transport_recapture": None}, {}),
+    "governor_hold_orbit=on": ({"governor_hold_orbit": True}, {}),  # a switch beside them
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),

@@ -21,6 +21,8 @@ PAPER_ROBOTS = {
     "spacing_gain": 0.0,
     "gain_orbit_hold": None,
     "gain_orbit_transport": 0.05,
+    "endgame_recapture": None,
+    "transport_recapture": None,
 }
 SCENARIOS: dict[str, tuple[dict, str]] = {
     "torus, waypoint, 5 robots": (

@@ -11,8 +11,10 @@ from swarm.control.params import ControllerParams
 from swarm.control.reference import LocalReference, governor_rate
 from swarm.protocol.messages import Trajectory
 
-OFF = ControllerParams(endgame="off", local_governor=False)  # the paper: c(t) as broadcast
-ON = ControllerParams(endgame="integral", local_governor=False)
+NO_RECAPTURE = {"endgame_recapture": None, "transport_recapture": None}
+# the paper: c(t) as broadcast
+OFF = ControllerParams(endgame="off", local_governor=False, **NO_RECAPTURE)
+ON = ControllerParams(endgame="integral", local_governor=False, **NO_RECAPTURE)
 CAGE = Cage(d_min=0.6, d_max=1.2, eps=0.08, radius=0.88, n_min=7, n_max=18)
 # 2 m east at 0.05 m/s from t0 = 0: the path ends at t = 40 s.
 PATH = Trajectory(kind="waypoint", speed=0.05, goal=(2.0, 0.0), origin=(0.0, 0.0), t0=0.0)
@@ -117,7 +119,7 @@ def test_an_object_outside_the_ring_is_recaptured_and_carried_back():
         ControllerParams(endgame_recapture=0.0)
 
 
-GOVERNED = ControllerParams(local_governor=True, endgame="off")
+GOVERNED = ControllerParams(local_governor=True, endgame="off", **NO_RECAPTURE)
 
 
 def test_the_governor_rate_falls_from_one_to_zero_between_resume_and_hold():
