@@ -66,6 +66,11 @@ class Scenario:
     laser_beams: int = 61
     laser: bool = True  # off: no scans at all (the caging uses positions only; large teams)
     global_closure: bool = False
+    # The overhead closure's test (swarm/supervisor/corrections.py): "object" (chords of the
+    # caging circle about the object) or "gaps" (the robots' surface gaps), and its hysteresis
+    # (m added to its tolerances once closed; 0: none).
+    global_closure_rule: str = "object"
+    global_closure_hysteresis: float = 0.0
     # The supervisor's alternatives to the robots' own local_governor and endgame (off: the
     # robots pace and finish the transport themselves).
     reference_governor: bool = False  # hold c(t) while the tracked object lags (see supervisor)
@@ -88,6 +93,18 @@ class Scenario:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"scenario: {name} must be > 0, got {value}")
+        if self.global_closure_rule not in ("object", "gaps"):
+            raise ValueError(
+                "scenario: global_closure_rule must be object or gaps, "
+                f"got {self.global_closure_rule!r}"
+            )
+        if not (
+            math.isfinite(self.global_closure_hysteresis) and self.global_closure_hysteresis >= 0
+        ):
+            raise ValueError(
+                "scenario: global_closure_hysteresis must be >= 0 (m), "
+                f"got {self.global_closure_hysteresis}"
+            )
         params = ControllerParams.from_dict(self.controller)  # unknown or bad names fail here
         least = max(params.sensing_radius, EXPECT_RADIUS) + CELL_MARGIN
         if self.state_cells and not self.state_cells >= least:

@@ -29,8 +29,8 @@ from swarm.supervisor.corrections import (
     DEFAULT_GOVERNOR,
     GoalCorrection,
     GoalCorrector,
+    OverheadClosure,
     ReferenceGovernor,
-    overhead_closure,
 )
 from swarm.supervisor.judge import Judge, Metrics
 
@@ -56,6 +56,8 @@ class SupervisorCore:
         offset: float = 0.05,
         duration: float = 600.0,
         global_closure: bool = False,
+        global_closure_rule: str = "object",
+        global_closure_hysteresis: float = 0.0,
         autostart: bool = True,
         governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,
         trace: bool = False,
@@ -69,7 +71,11 @@ class SupervisorCore:
         self.corrector = (
             None if goal_correction is None else GoalCorrector(goal_correction, cage, offset)
         )
-        self.global_closure_mode = global_closure
+        self.overhead = (
+            OverheadClosure(cage, robot_radius, global_closure_rule, global_closure_hysteresis)
+            if global_closure
+            else None
+        )
         self.governor = None if governor is None else ReferenceGovernor(governor, cage)
         self.task = Task(
             # Wall-clock based, so a restarted supervisor's task outranks the one robots hold.
@@ -197,8 +203,8 @@ class SupervisorCore:
         anchoring c(t), the governor, the goal correction, the phase shown."""
         modes = [s.mode for s in used.values()]
         obj = np.array([view.object.x, view.object.y])
-        if self.global_closure_mode:
-            closed = overhead_closure(view, self.cage, self.robot_radius)
+        if self.overhead is not None:
+            closed = self.overhead.update(view)
             if closed != self.task.global_closure:
                 self._broadcast(global_closure=closed)
         traj = self.task.trajectory

@@ -19,6 +19,7 @@ log = logging.getLogger("swarm.supervisor")
 
 DEFAULT_GOVERNOR = (0.6, 0.4, 10.0)  # hold above 0.6 r_cage, resume below 0.4 r_cage or after 10 s
 RING_TOLERANCE = 0.4  # m: how far from the caging circle a robot may stand for overhead closure
+CLOSURE_RULES = ("object", "gaps")
 
 
 @dataclass(frozen=True)
@@ -151,17 +152,54 @@ class ReferenceGovernor:
         return None
 
 
-def overhead_closure(view: TrackerView, cage: Cage, robot_radius: float) -> bool:
-    """The paper's hardware runs: closure from the overhead view — no gap on the ring the object
-    passes through, every robot within `RING_TOLERANCE` of the caging circle."""
+def overhead_closure(
+    view: TrackerView,
+    cage: Cage,
+    robot_radius: float,
+    rule: str = "object",
+    margin: float = 0.0,
+) -> bool:
+    """The paper's hardware runs: closure from the overhead view — every robot within
+    `RING_TOLERANCE` (+ `margin`) of the caging circle about the object, and no gap on the ring
+    the object passes through (surface gap < d_min + `margin`).
+
+    `rule` "object": each gap is the chord of the caging circle between angularly adjacent robots
+    about the object; "gaps": the robots' own surface distance (an object off the cage centre,
+    as it is while it is carried, skews angles about it but not the distances).
+    """
     obj = np.array([view.object.x, view.object.y])
     pos = np.array([[r.x, r.y] for r in view.robots]) if view.robots else np.zeros((0, 2))
     if len(pos) < 3:
         return False
     rel = pos - obj
-    if np.any(np.abs(np.hypot(*rel.T) - cage.radius) > RING_TOLERANCE):
+    if np.any(np.abs(np.hypot(*rel.T) - cage.radius) > RING_TOLERANCE + margin):
         return False
-    ang = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
-    gaps = np.diff(np.concatenate([ang, [ang[0] + 2 * math.pi]]))
-    chord = 2 * cage.radius * np.sin(gaps / 2) - 2 * robot_radius
-    return bool(np.all(chord < cage.d_min))
+    order = np.argsort(np.arctan2(rel[:, 1], rel[:, 0]))
+    if rule == "gaps":
+        ring = pos[order]
+        gap = np.hypot(*(np.roll(ring, -1, axis=0) - ring).T) - 2 * robot_radius
+    else:
+        ang = np.arctan2(rel[:, 1], rel[:, 0])[order]
+        arcs = np.diff(np.concatenate([ang, [ang[0] + 2 * math.pi]]))
+        gap = 2 * cage.radius * np.sin(arcs / 2) - 2 * robot_radius
+    return bool(np.all(gap < cage.d_min + margin))
+
+
+class OverheadClosure:
+    """Closure from overhead with hysteresis: once closed, the ring is declared open only when
+    the test fails with `hysteresis` (m) added to its tolerances (0: the test as it is)."""
+
+    def __init__(self, cage: Cage, robot_radius: float, rule: str, hysteresis: float) -> None:
+        if rule not in CLOSURE_RULES:
+            raise ValueError(f"global_closure_rule must be one of {CLOSURE_RULES}, got {rule!r}")
+        if not (math.isfinite(hysteresis) and hysteresis >= 0):
+            raise ValueError(f"global_closure_hysteresis must be >= 0 (m), got {hysteresis}")
+        self.cage, self.robot_radius = cage, robot_radius
+        self.rule, self.hysteresis = rule, hysteresis
+        self.closed = False
+
+    def update(self, view: TrackerView) -> bool:
+        """Whether the ring is closed, from this tick's view."""
+        margin = self.hysteresis if self.closed else 0.0
+        self.closed = overhead_closure(view, self.cage, self.robot_radius, self.rule, margin)
+        return self.closed

@@ -58,6 +58,8 @@ def supervisor_setup(sc: Any) -> dict[str, Any]:
         "robot_radius": params.robot_radius,
         "duration": sc.duration,
         "global_closure": sc.global_closure,
+        "global_closure_rule": sc.global_closure_rule,
+        "global_closure_hysteresis": sc.global_closure_hysteresis,
         "governor": governor_for(sc),
         "goal_correction": goal_correction_for(sc),
     }
