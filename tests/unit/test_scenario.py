@@ -179,3 +179,10 @@ def test_bad_host_files_name_the_file_and_the_key(tmp_path):
     path.write_text('hal = "lego"\n')
     with pytest.raises(ValueError, match=r"host.toml: Invalid enum value 'lego' - at `\$.hal`"):
         load_host_config(path)
+
+
+def test_the_overhead_closure_switches_are_checked_by_the_scenario():
+    with pytest.raises(ValueError, match="global_closure_rule must be object or gaps"):
+        Scenario(global_closure_rule="chords")
+    with pytest.raises(ValueError, match="global_closure_hysteresis must be >= 0"):
+        Scenario(global_closure_hysteresis=float("nan"))

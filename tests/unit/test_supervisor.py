@@ -165,3 +165,45 @@ def test_the_task_carries_the_cage_the_scenario_makes_for_the_dashboard():
     assert core.task.cage_radius == pytest.approx(sc.cage().radius)
     assert core.task.cage_radius != pytest.approx(Scenario(object="torus").cage().radius)
     assert core.robot_radius == 0.2
+
+
+def _ring(centre, radius, angles, obj):
+    robots = [
+        TrackedPose(f"r{k}", centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), 0.0)
+        for k, a in enumerate(angles)
+    ]
+    return TrackerView(object=Pose2D(*obj, 0.0), robots=robots)
+
+
+def test_overhead_closure_gaps_are_the_robots_own_and_hysteresis_keeps_a_closed_ring_closed():
+    """Four robots evenly on the torus's ring, surface gaps 0.52 m < d_min 0.6 m. With the object
+    0.25 m off the ring's centre, chords about the object open a false gap; the robots' own gaps
+    do not. A gap that grows to d_min + 2 cm keeps a closed ring closed with 5 cm of hysteresis,
+    and opens it at d_min + 6 cm."""
+    from swarm.supervisor.corrections import OverheadClosure, overhead_closure
+
+    params = ControllerParams()
+    cage = Cage.for_object(0.6, 0.6, 0.08, params)
+    r, rr = cage.radius, params.robot_radius
+    even = [np.pi / 4 + k * np.pi / 2 for k in range(4)]
+    centred = _ring((0.0, 0.0), r, even, (0.0, 0.0))
+    off = _ring((0.0, 0.0), r, even, (0.25, 0.0))
+    assert overhead_closure(centred, cage, rr) and overhead_closure(centred, cage, rr, "gaps")
+    assert not overhead_closure(off, cage, rr, "object")
+    assert overhead_closure(off, cage, rr, "gaps")
+
+    def widened(extra: float) -> TrackerView:  # one gap opened to d_min + extra
+        half = np.arcsin((cage.d_min + extra + 2 * rr) / (2 * r))
+        angles = [-half, half, np.pi - 0.6, np.pi + 0.6]
+        return _ring((0.0, 0.0), r, angles, (0.0, 0.0))
+
+    closure = OverheadClosure(cage, rr, "gaps", hysteresis=0.05)
+    assert not closure.update(widened(0.02))  # open rings close only below d_min
+    assert closure.update(centred)
+    assert closure.update(widened(0.02))  # ... and once closed open only beyond d_min + 5 cm
+    assert not closure.update(widened(0.06))
+    assert not OverheadClosure(cage, rr, "gaps", 0.0).update(widened(0.02))
+    with pytest.raises(ValueError, match="global_closure_rule"):
+        OverheadClosure(cage, rr, "chords", 0.0)
+    with pytest.raises(ValueError, match="global_closure_hysteresis"):
+        OverheadClosure(cage, rr, "gaps", -0.1)
