@@ -66,10 +66,11 @@ class Scenario:
     laser_beams: int = 61
     laser: bool = True  # off: no scans at all (the caging uses positions only; large teams)
     global_closure: bool = False
-    # The overhead closure's test (swarm/supervisor/corrections.py): "object" (chords of the
-    # caging circle about the object) or "gaps" (the robots' surface gaps), and its hysteresis
-    # (m added to its tolerances once closed; 0: none).
-    global_closure_rule: str = "object"
+    # The overhead closure's test (swarm/supervisor/corrections.py): "gaps" (the robots' own
+    # surface gaps, the default) or "object" (chords of the caging circle about the object,
+    # which an object carried off the cage centre skews), and its hysteresis (m added to its
+    # tolerances once closed; 0: none).
+    global_closure_rule: str = "gaps"
     global_closure_hysteresis: float = 0.0
     # The supervisor's alternatives to the robots' own local_governor and endgame (off: the
     # robots pace and finish the transport themselves).

@@ -56,7 +56,7 @@ class SupervisorCore:
         offset: float = 0.05,
         duration: float = 600.0,
         global_closure: bool = False,
-        global_closure_rule: str = "object",
+        global_closure_rule: str = "gaps",
         global_closure_hysteresis: float = 0.0,
         autostart: bool = True,
         governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,

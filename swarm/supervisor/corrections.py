@@ -156,7 +156,7 @@ def overhead_closure(
     view: TrackerView,
     cage: Cage,
     robot_radius: float,
-    rule: str = "object",
+    rule: str = "gaps",
     margin: float = 0.0,
 ) -> bool:
     """The paper's hardware runs: closure from the overhead view — every robot within

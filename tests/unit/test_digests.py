@@ -49,7 +49,7 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
             "trajectory": "sinusoidal",
             "global_closure": True,
         },
-        "41a2c3a899b0446e",
+        "e87feaa75b6be624",
     ),
     "tee, the paper's robots, 8 robots": (
         {"object": "tee", "robots": 8, "seed": 14, "duration": 90.0, "controller": PAPER_ROBOTS},
