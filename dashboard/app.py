@@ -187,7 +187,7 @@ class Dashboard:
         """An order to the replay of this run (pause, play, one tick, go to `t` s)."""
         self._seq += 1
         command = ReplayControl(seq=self._seq, action=action, t=t)
-        self.session.put(self.keys.replay_control, encode(command))
+        self.session.put(self.keys.replay_control, encode(command), **bus.qos("replay_control"))
 
     def _fetch(self) -> None:
         """Ask the world for its description and the supervisor for the task (late start)."""
@@ -213,8 +213,7 @@ class Dashboard:
         self.session.put(
             self.keys.supervisor_control,
             encode(SupervisorControl(seq=self._seq, flag=flag, trajectory=trajectory)),
-            priority=zenoh.Priority.REAL_TIME,
-            express=True,
+            **bus.qos("supervisor_control"),
         )
         log.info("sent %s%s", flag or "", f" trajectory={trajectory.kind}" if trajectory else "")
 
@@ -224,7 +223,7 @@ class Dashboard:
         """Ask the launcher for one more robot, one fewer, or (before the start) another object."""
         self._seq += 1
         command = LauncherCommand(seq=self._seq, action=action, object=object_name)
-        self.session.put(self.keys.launcher_control, encode(command))
+        self.session.put(self.keys.launcher_control, encode(command), **bus.qos("launcher_control"))
 
     # --- scene -------------------------------------------------------------------------------
 

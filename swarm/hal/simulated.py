@@ -29,12 +29,7 @@ class SimulatedHAL(RobotHAL):
         self._frames: queue.Queue[SensorFrame] = queue.Queue(maxsize=1000)
         self._frame: SensorFrame | None = None
         self._seq = 0
-        self._cmd = session.declare_publisher(
-            keys.cmd(key),
-            priority=zenoh.Priority.INTERACTIVE_HIGH,
-            express=True,
-            congestion_control=zenoh.CongestionControl.BLOCK,
-        )
+        self._cmd = session.declare_publisher(keys.cmd(key), **bus.qos("cmd"))
         self._sub = session.declare_subscriber(keys.sensors(key), self._on_frame)
         self._token = session.liveliness().declare_token(keys.alive(key))
 

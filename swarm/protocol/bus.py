@@ -1,5 +1,6 @@
-"""The Zenoh bus: sessions (their configuration is `swarm/protocol/zenoh_config.py`), the
-key-expression layout, the congestion rule, and validated receiving.
+"""The Zenoh bus: sessions (their configuration is `swarm/protocol/zenoh_config.py`) and validated
+receiving (inboxes, freshness). The key layout, what travels on each key and its QoS are
+`swarm/protocol/wire.py`; `Keys`, `robot_key` and `congestion` are re-exported here.
 
 Topology (docs/DEPLOYMENT.md): one router per host, every other process a client of it;
 multicast scouting off everywhere; loopback by default; a 1.5 s lease so a hung process's
@@ -12,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
-import math
 import os
 import signal
 import threading
@@ -25,12 +25,15 @@ from typing import Any, Generic, TypeVar
 import msgspec
 import zenoh
 
+from swarm.protocol.wire import Keys, congestion, qos, robot_key
 from swarm.protocol.zenoh_config import (
     CLIENT_RUNTIME,
     client_config,
     router_config,
     use_client_runtime,
 )
+
+__all__ = ["Keys", "congestion", "qos", "robot_key"]  # and what is defined below
 
 T = TypeVar("T")
 log = logging.getLogger("swarm.bus")
@@ -95,20 +98,6 @@ def install_stop_handlers(stop: threading.Event) -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def robot_key(index: int) -> str:
-    """The key segment of the `index`-th robot a launcher starts (r000, r001, ...): launchers and
-    the in-process runner name robots this way so that one seed gives one run either way (a
-    robot's tracker noise is drawn from a stream keyed by its name)."""
-    return f"r{index:03d}"
-
-
-def congestion(lockstep: bool) -> zenoh.CongestionControl:
-    """The congestion rule of every stream that a tick depends on (states, tasks, frames,
-    commands): lockstep needs every message (BLOCK); in realtime the newest wins, and BLOCK
-    would let one unreachable host stall its router for everyone (DROP)."""
-    return zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
-
-
 def undeclare_all(*entities: Any) -> None:
     """Undeclare publishers, subscribers, queryables and tokens; one already gone with its
     session (or its router) is logged at debug level and the rest still go."""
@@ -126,119 +115,6 @@ def close_quietly(session: zenoh.Session, *entities: Any) -> None:
         session.close()
     except Exception as exc:
         log.warning("session close failed: %s", exc)
-
-
-@dataclass(frozen=True)
-class Keys:
-    """The key-expression layout of one run, all under `swarm/<run>/`."""
-
-    run: str
-
-    def __post_init__(self) -> None:
-        if not self.run or any(ch in self.run for ch in "/*$?#@ "):
-            raise ValueError(f"run id must be one non-empty key chunk, got {self.run!r}")
-
-    @property
-    def root(self) -> str:
-        return f"swarm/{self.run}"
-
-    # Robot-scoped keys; `key` is the robot's bus address, never used by the algorithm.
-    def cmd(self, key: str) -> str:
-        return f"{self.root}/robot/{key}/cmd"
-
-    def sensors(self, key: str) -> str:
-        return f"{self.root}/robot/{key}/sensors"
-
-    def state(self, key: str) -> str:
-        return f"{self.root}/robot/{key}/state"
-
-    def alive(self, key: str) -> str:
-        return f"{self.root}/robot/{key}/alive"
-
-    # Wildcards.
-    @property
-    def all_cmds(self) -> str:
-        return self.cmd("*")
-
-    @property
-    def all_states(self) -> str:
-        """Every robot's state, whether published by cell or not."""
-        return f"{self.state('*')}/**"
-
-    @staticmethod
-    def cell_of(x: float, y: float, size: float) -> tuple[int, int]:
-        return math.floor(x / size), math.floor(y / size)
-
-    def state_in_cell(self, key: str, cell: tuple[int, int]) -> str:
-        """A robot's state key with its spatial cell, for neighbour discovery by cells."""
-        return f"{self.state(key)}/{cell[0]}/{cell[1]}"
-
-    def states_in_cell(self, cell: tuple[int, int]) -> str:
-        return f"{self.state('*')}/{cell[0]}/{cell[1]}"
-
-    @property
-    def all_alive(self) -> str:
-        return self.alive("*")
-
-    # Run-wide keys.
-    @property
-    def task(self) -> str:
-        return f"{self.root}/task"
-
-    @property
-    def status(self) -> str:
-        return f"{self.root}/status"
-
-    @property
-    def replay_control(self) -> str:
-        """A viewer's orders to `swarm replay` (never recorded: a replay of a replay stays one)."""
-        return f"{self.root}/replay/control"
-
-    @property
-    def replay_position(self) -> str:
-        return f"{self.root}/replay/position"
-
-    @property
-    def supervisor_control(self) -> str:
-        return f"{self.root}/supervisor/control"
-
-    @property
-    def supervisor_ack(self) -> str:
-        return f"{self.root}/supervisor/ack"
-
-    @property
-    def supervisor_alive(self) -> str:
-        return f"{self.root}/supervisor/alive"
-
-    @property
-    def truth(self) -> str:
-        return f"{self.root}/world/truth"
-
-    @property
-    def world_admin(self) -> str:
-        return f"{self.root}/world/admin"
-
-    @property
-    def world_info(self) -> str:
-        return f"{self.root}/world/info"
-
-    @property
-    def launcher_control(self) -> str:
-        return f"{self.root}/launcher/control"
-
-    @property
-    def launcher_alive(self) -> str:
-        return f"{self.root}/launcher/alive"
-
-    @property
-    def world_alive(self) -> str:
-        return f"{self.root}/world/alive"
-
-    @staticmethod
-    def robot_of(key_expr: str) -> str:
-        """The robot chunk of a robot-scoped key: swarm/<run>/robot/<key>/..."""
-        parts = str(key_expr).split("/")
-        return parts[3] if len(parts) > 4 and parts[2] == "robot" else ""
 
 
 @dataclass

@@ -224,8 +224,7 @@ class Agent:
         self.session.put(
             self.keys.state_in_cell(self.key, cell),
             encode(state),
-            congestion_control=bus.congestion(lockstep),
-            express=True,
+            **bus.qos("state_in_cell", lockstep),
             # The own-key publisher names this robot's states on every key they go out on.
             source_info=bus.named(self._publisher(lockstep), state.seq),
         )
@@ -234,7 +233,7 @@ class Agent:
         """The state publisher, declared at the first frame (which tells the clock)."""
         if self._state_pub is None:
             self._state_pub = self.session.declare_publisher(
-                self.keys.state(self.key), congestion_control=bus.congestion(lockstep), express=True
+                self.keys.state(self.key), **bus.qos("state", lockstep)
             )
         return self._state_pub
 

@@ -114,7 +114,6 @@ class WorldServer:
         self._frames: dict[str, bytes] = {}  # this tick's encoded frames, by robot
         self.face: Ros2Face | None = None
         self._ros_seq = 0
-        self._congestion = bus.congestion(self.clock == "lockstep")
 
     # --- bus callbacks (zenoh threads: no zenoh calls, no blocking) --------------------------
 
@@ -232,10 +231,7 @@ class WorldServer:
         pub = self._publishers.get(robot)
         if pub is None:
             pub = self.session.declare_publisher(
-                self.keys.sensors(robot),
-                congestion_control=self._congestion,
-                priority=zenoh.Priority.INTERACTIVE_HIGH,
-                express=True,
+                self.keys.sensors(robot), **bus.qos("sensors", self.clock == "lockstep")
             )
             self._publishers[robot] = pub
         return pub
@@ -278,10 +274,9 @@ class WorldServer:
         truth = msgspec.structs.replace(
             self.world.truth(self.clock, rejected, self.dropped), epoch=self.epoch
         )
+        # lockstep: the supervisor must see every tick
         self.session.put(
-            self.keys.truth,
-            encode(truth),
-            congestion_control=self._congestion,  # lockstep: the supervisor must see every tick
+            self.keys.truth, encode(truth), **bus.qos("truth", self.clock == "lockstep")
         )
 
     # --- loops --------------------------------------------------------------------------------

@@ -164,7 +164,7 @@ class TrackerBridge:
                         )
                         warned = True
                     continue
-                self.session.put(self.keys.truth, encode(truth))
+                self.session.put(self.keys.truth, encode(truth), **bus.qos("truth"))
         finally:
             bus.undeclare_all(*entities)
             self.node.close()

@@ -71,9 +71,7 @@ class Supervisor:
         self.session.put(
             self.keys.task,
             encode(task),
-            priority=zenoh.Priority.REAL_TIME,
-            express=True,
-            congestion_control=bus.congestion(self._clock != "realtime"),
+            **bus.qos("task", self._clock != "realtime"),
             source_info=self._named(self._task_pub, task.seq),
         )
 
@@ -174,8 +172,7 @@ class Supervisor:
         self.session.put(
             self.keys.supervisor_ack,
             encode(SupervisorAck(judged=judged, task_seq=self.core.task.seq)),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            express=True,
+            **bus.qos("supervisor_ack"),
             source_info=self._named(self._ack_pub, judged + 1),
         )
 
@@ -299,13 +296,14 @@ class Supervisor:
                         self._ack(item.tick)
                 wall = time.monotonic()
                 if wall - last_status >= 0.5 or (item is not None and self.core.done.is_set()):
-                    self.session.put(self.keys.status, encode(self.status()))
+                    self.session.put(self.keys.status, encode(self.status()), **bus.qos("status"))
                     last_status = wall
                 if wall - last_rebroadcast >= 1.0:
                     # Re-broadcast so a robot that missed a change catches up (same seq: no-op).
                     self.session.put(
                         self.keys.task,
                         encode(self.core.task),
+                        **bus.qos("task", self._clock != "realtime"),
                         source_info=self._named(self._task_pub, self.core.task.seq),
                     )
                     if self._clock != "realtime":

@@ -33,7 +33,11 @@ def test_results_md_carries_the_evaluation_tables_and_the_ablation():
         rows = [json.loads(line) for line in (ROOT / path).read_text().splitlines() if line]
         batches = (ROOT / path).with_name("batches.jsonl").read_text().splitlines()
         blocks_used = {json.loads(b).get("seeds") for b in batches}
-        if kind in ("table2", "table2-sizes", "table3"):
+        if kind in ("table2", "table2-sizes", "table3") and "-tuning/" in path:
+            # a tuning run in a table's set-up, said so by its folder's name
+            assert blocks_used == {"tuning"}, (path, blocks_used)
+            assert all(r["seed"] < 700_000 for r in rows)
+        elif kind in ("table2", "table2-sizes", "table3"):
             assert blocks_used == {"evaluation"}, (path, blocks_used)
             assert all(r["seed"] > 700_000 for r in rows)
         if kind == "ablation":
