@@ -119,6 +119,7 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "endgame_recapture=off": ({"endgame_recapture": None}, {}),
     "transport_recapture=off": ({"transport_recapture": None}, {}),
     "governor_hold_orbit=on": ({"governor_hold_orbit": True}, {}),  # a switch beside them
+    "feedforward=on": ({"feedforward": True}, {}),  # ċ in TRANSPORT, a switch beside them
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),
