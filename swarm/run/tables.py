@@ -177,7 +177,8 @@ def table3_markdown(rows: list[Row]) -> str:
             ROW_ORDER.get(row_of(r), 9),
             row_of(r),
             lab.get("closure", "global" if r["scenario"].get("global_closure") else "local"),
-            lab.get("feedforward", False),
+            # what the robots ran (a --set of it is not in the labels)
+            r.get("controller", {}).get("feedforward", lab.get("feedforward", False)),
         )
 
     for (kind, _, sup, closure, ff), group in sorted(group_rows(rows, key).items()):
