@@ -1,0 +1,24 @@
+"""The method alone brings the L home: on a fixed tuning seed, with the supervisor's reference
+governor and goal correction off, the robots' own end-game (swarm/control/reference.py) carries
+the L to within eps + l of the goal; with the end-game off the same trial stops short of it."""
+
+from swarm.run import experiments as ex
+from swarm.run.inprocess import run_inprocess
+
+SEED = 7002  # the tuning block's second L trial at n = 7 (docs/results/ablation-alone)
+
+
+def _trial(controller: dict, duration: float) -> dict:
+    sc = ex.e1_scenario("L", 7, SEED, duration, controller, ex.SUPERVISOR_ROWS["alone"])
+    assert not sc.reference_governor and not sc.goal_correction
+    results, _ = run_inprocess(sc, scans=False)
+    return results
+
+
+def test_the_end_game_brings_the_l_home_without_the_supervisors_corrections():
+    home = _trial({}, 150.0)
+    assert home["success"], home["reason"]
+    assert home["goal_corrections"] == 0 and home["supervisor_pose_source"] == "tracker"
+    short = _trial({"endgame": "off"}, 150.0)
+    assert not short["success"]
+    assert short["min_goal_distance"] > 0.13  # eps + l: the L rests where the ring leaves room
