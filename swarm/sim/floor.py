@@ -10,7 +10,8 @@ from swarm.protocol.messages import Pose2D, SensorFrame, WorldInfo
 from swarm.scenario.config import EXPECT_RADIUS, START_GAP, Scenario
 from swarm.scenario.shapes import ObjectShape
 from swarm.scenario.streams import Streams
-from swarm.sim.physics import SensorSpec, World, WorldConfig
+from swarm.sim.physics import World, WorldConfig
+from swarm.sim.sensors import SensorSpec
 
 
 def world_info(shape: ObjectShape, robot_radius: float, clock: str, seed: int) -> WorldInfo:

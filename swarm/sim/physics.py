@@ -1,4 +1,5 @@
-"""The simulated lab floor: pymunk physics of SCARAB robots and an object, plus their sensors.
+"""The simulated lab floor: pymunk physics of SCARAB robots and an object, and what their sensors
+read of it (the sensor models themselves are swarm/sim/sensors.py).
 
 No I/O: `swarm/sim/server.py` serves this over Zenoh, and tests or an in-process runner can drive it
 directly. Top-down, no gravity. A robot is an 8 kg disc (the 0.30 m fender) pulled by a kinematic
@@ -30,10 +31,9 @@ from swarm.protocol.messages import (
 )
 from swarm.scenario.shapes import ObjectShape
 from swarm.scenario.streams import Streams
+from swarm.sim.sensors import SensorSpec, laser_scan, tracked, wrap
 
 G = 9.81
-URG_INCREMENT = 2 * math.pi / 1024  # 0.3515625°
-URG_FIRST, URG_FRONT, URG_LAST = 44, 384, 725
 
 ROBOT_CATEGORY = 0b01
 OBJECT_CATEGORY = 0b10
@@ -54,27 +54,6 @@ class RobotSpec:
     battery_wh: float = 40.0  # ≈ two hours of experiments
     idle_power_w: float = 15.0
     drive_power_w: float = 20.0  # extra at full speed
-
-
-@dataclass(frozen=True)
-class SensorSpec:
-    tracker_sigma_xy: float = 0.025  # m
-    tracker_sigma_theta: float = math.radians(5.0)
-    laser_beams: int = 61  # of the URG's 682 steps, spread over its 239.77°
-    laser_range_min: float = 0.02
-    laser_range_max: float = 5.6
-    laser_period: float = 0.1  # s (10 Hz)
-    laser: bool = True  # off: frames carry no scan (the caging controller reads none)
-
-    def __post_init__(self) -> None:
-        if self.tracker_sigma_xy < 0 or self.tracker_sigma_theta < 0:
-            raise ValueError("tracker noise must be >= 0")
-        if not 2 <= self.laser_beams <= URG_LAST - URG_FIRST + 1:
-            raise ValueError(f"laser_beams must be in [2, 682], got {self.laser_beams}")
-
-    def scan_due(self, now: float, last_scan: float) -> bool:
-        """Whether this tick's frames carry a scan: the laser is on and a period has passed."""
-        return self.laser and now - last_scan >= self.laser_period - 1e-9
 
 
 @dataclass(frozen=True)
@@ -300,17 +279,11 @@ class World:
         return TrackerView(object=self._tracked(self.object_pose(), rng), robots=robots)
 
     def _tracked(self, true: Pose2D, rng: np.random.Generator) -> Pose2D:
-        s = self.config.sensors
-        nx, ny, nt = rng.standard_normal(3)
-        return Pose2D(
-            float(true.x + s.tracker_sigma_xy * nx),
-            float(true.y + s.tracker_sigma_xy * ny),
-            _wrap(float(true.theta + s.tracker_sigma_theta * nt)),
-        )
+        return tracked(true, rng, self.config.sensors)
 
     def odometry(self, key: str) -> Odometry:
         r = self.robots[key]
-        return Odometry(r.odom[0], r.odom[1], _wrap(r.odom[2]), r.v_act, r.w_act)
+        return Odometry(r.odom[0], r.odom[1], wrap(r.odom[2]), r.v_act, r.w_act)
 
     def power(self, key: str) -> Power:
         r = self.robots[key]
@@ -320,39 +293,14 @@ class World:
     def scan(self, key: str) -> LaserScan:
         """A URG-04LX scan by ray casting from the robot's centre (its own fender excluded)."""
         r = self.robots[key]
-        s = self.config.sensors
-        first = (URG_FIRST - URG_FRONT) * URG_INCREMENT
-        last = (URG_LAST - URG_FRONT) * URG_INCREMENT
-        angles = np.linspace(first, last, s.laser_beams)
-        origin = r.body.position
-        query = pymunk.ShapeFilter(group=r.shape.filter.group)
-        ranges = []
-        ox, oy = origin
-        for a in angles:
-            heading = r.body.angle + a
-            end = (
-                ox + s.laser_range_max * math.cos(heading),
-                oy + s.laser_range_max * math.sin(heading),
-            )
-            info = self.space.segment_query_first(origin, end, 0.0, query)
-            dist = s.laser_range_max if info is None else info.alpha * s.laser_range_max
-            ranges.append(float(dist if dist >= s.laser_range_min else s.laser_range_max))
-        return LaserScan(
-            stamp=self.time,
-            angle_min=float(first),
-            angle_max=float(last),
-            angle_increment=float(angles[1] - angles[0]),
-            range_min=s.laser_range_min,
-            range_max=s.laser_range_max,
-            ranges=ranges,
-        )
+        return laser_scan(self.space, r.body, r.shape, self.config.sensors, self.time)
 
     # --- ground truth ----------------------------------------------------------------------
 
     def object_pose(self) -> Pose2D:
         """The object's reference point (enclosing-circle centre) and heading, exactly."""
         p = self.object_body.position  # the body origin sits at the reference point
-        return Pose2D(float(p.x), float(p.y), _wrap(float(self.object_body.angle)))
+        return Pose2D(float(p.x), float(p.y), wrap(float(self.object_body.angle)))
 
     def robot_truth(self) -> list[RobotTruth]:
         return [
@@ -360,7 +308,7 @@ class World:
                 r.key,
                 float(r.body.position.x),
                 float(r.body.position.y),
-                _wrap(float(r.body.angle)),
+                wrap(float(r.body.angle)),
                 r.v_act,
                 r.w_act,
             )
@@ -428,7 +376,3 @@ def robot_gaps(pos: np.ndarray, radius: float, tolerance: float = 0.001) -> tupl
     d = np.sqrt(((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1))
     gap = d[np.triu_indices(len(pos), 1)] - 2 * radius
     return int(np.sum(gap < -tolerance)), float(gap.min())
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
