@@ -1,6 +1,7 @@
-"""The method alone brings the L home: on a fixed tuning seed, with the supervisor's reference
+"""The method alone finishes the job: on fixed tuning seeds, with the supervisor's reference
 governor and goal correction off, the robots' own end-game (swarm/control/reference.py) carries
-the L to within eps + l of the goal; with the end-game off the same trial stops short of it."""
+the L to within eps + l of the goal (with the end-game off the same trial stops short of it),
+and recapture brings home a torus that slipped out of its ring."""
 
 from swarm.run import experiments as ex
 from swarm.run.inprocess import run_inprocess
@@ -22,3 +23,18 @@ def test_the_end_game_brings_the_l_home_without_the_supervisors_corrections():
     short = _trial({"endgame": "off"}, 150.0)
     assert not short["success"]
     assert short["min_goal_distance"] > 0.13  # eps + l: the L rests where the ring leaves room
+
+
+def test_recapture_carries_home_a_torus_that_slipped_out_of_its_ring():
+    """Tuning seed 6001, six robots: the torus slips out between two robots of the ring; with
+    recapture (the default) the robots move their centres onto it and bring it home, without
+    it the ring stays closed beside the object until the timeout."""
+
+    def trial(controller: dict) -> dict:
+        sc = ex.e1_scenario("torus", 6, 6001, 180.0, controller, ex.SUPERVISOR_ROWS["alone"])
+        return run_inprocess(sc, scans=False)[0]
+
+    home = trial({})
+    assert home["success"] and home["escapes"] >= 1, home["reason"]
+    lost = trial({"endgame_recapture": None, "transport_recapture": None})
+    assert not lost["success"] and lost["escapes"] >= 1
