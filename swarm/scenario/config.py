@@ -38,6 +38,10 @@ WORKSPACE_FLOOR = 5.0
 WORKSPACE_MARGIN = 1.0
 
 
+# The overhead closure's tests (swarm/supervisor/corrections.py, `overhead_closure`).
+CLOSURE_RULES = ("gaps", "object")
+
+
 @dataclass(frozen=True)
 class Scenario:
     object: str = "torus"
@@ -70,7 +74,7 @@ class Scenario:
     # surface gaps, the default) or "object" (chords of the caging circle about the object,
     # which an object carried off the cage centre skews), and its hysteresis (m added to its
     # tolerances once closed; 0: none).
-    global_closure_rule: str = "gaps"
+    global_closure_rule: str = "gaps"  # one of CLOSURE_RULES
     global_closure_hysteresis: float = 0.0
     # The supervisor's alternatives to the robots' own local_governor and endgame (off: the
     # robots pace and finish the transport themselves).
@@ -94,7 +98,7 @@ class Scenario:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"scenario: {name} must be > 0, got {value}")
-        if self.global_closure_rule not in ("object", "gaps"):
+        if self.global_closure_rule not in CLOSURE_RULES:
             raise ValueError(
                 "scenario: global_closure_rule must be object or gaps, "
                 f"got {self.global_closure_rule!r}"

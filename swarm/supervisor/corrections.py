@@ -14,12 +14,12 @@ import numpy as np
 from swarm.control.cage import Cage
 from swarm.control.trajectory import final_point, reference
 from swarm.protocol.messages import TrackerView, Trajectory
+from swarm.scenario.config import CLOSURE_RULES
 
 log = logging.getLogger("swarm.supervisor")
 
 DEFAULT_GOVERNOR = (0.6, 0.4, 10.0)  # hold above 0.6 r_cage, resume below 0.4 r_cage or after 10 s
 RING_TOLERANCE = 0.4  # m: how far from the caging circle a robot may stand for overhead closure
-CLOSURE_RULES = ("object", "gaps")
 
 
 @dataclass(frozen=True)
