@@ -59,7 +59,7 @@ def _experiment(args: argparse.Namespace) -> int:
             rows=supervisor_rows or tuple(ex.SUPERVISOR_ROWS),
         )
     elif args.which == "table3":
-        ff = (False, True) if args.ablation else (False,)
+        ff = (False, True) if args.ablation else None
         trials = ex.table3_trials(
             args.trials or 10,
             seed,

@@ -82,8 +82,9 @@ class ControllerParams:
     # Cage radius: eq 3 with D_max/2 ("eq3"), or with the minimum enclosing radius when that is
     # larger ("enclosing"; identical for the torus and the L).
     cage_radius_rule: Literal["enclosing", "eq3"] = "enclosing"
-    # Deviation (off in fidelity runs): add the reference velocity c-dot in TRANSPORT.
-    feedforward: bool = False
+    # Deviation (named): add the reference velocity ċ in TRANSPORT, so the cage moves with c(t)
+    # instead of lagging it by what its rear robots need to push (the paper: no ċ term).
+    feedforward: bool = True
     # Deviation (named): even spacing on the ring. Eqs 12-13 let followers queue behind a
     # leader, so a team near n_min leaves one wide gap and closure flickers. With a gain > 0 a
     # caging robot whose adjacent agents i± are on the ring also moves along t_i by

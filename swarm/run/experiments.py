@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from swarm.control.params import ControllerParams
 from swarm.scenario.config import Scenario
 from swarm.scenario.shapes import PAPER_OBJECTS
 
@@ -119,7 +120,7 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "endgame_recapture=off": ({"endgame_recapture": None}, {}),
     "transport_recapture=off": ({"transport_recapture": None}, {}),
     "governor_hold_orbit=on": ({"governor_hold_orbit": True}, {}),  # a switch beside them
-    "feedforward=on": ({"feedforward": True}, {}),  # ċ in TRANSPORT, a switch beside them
+    "feedforward=off": ({"feedforward": False}, {}),  # the paper's robots add no ċ
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),
@@ -212,7 +213,7 @@ def ablation_trials(
 def table3_trials(
     trials: int = 10,
     seed: int = SEED_BLOCKS["evaluation"],
-    feedforward: Iterable[bool] = (False,),
+    feedforward: Iterable[bool] | None = None,
     duration: float = 400.0,
     controller: dict[str, Any] | None = None,
     scenario: dict[str, Any] | None = None,
@@ -221,7 +222,10 @@ def table3_trials(
 ) -> list[Trial]:
     """E2: four robots carry the torus along a 3 m line and a 3 m sinusoid at 0.05 m/s, with
     closure decided overhead (the paper's hardware runs: `global`) or by the robots (`local`);
-    the first trial of each kind keeps its trace for Figs. 11 and 12."""
+    the first trial of each kind keeps its trace for Figs. 11 and 12. `feedforward`: the values
+    of the ċ switch to run (default: the controller's, after `controller`'s overrides)."""
+    if feedforward is None:
+        feedforward = (bool((controller or {}).get("feedforward", ControllerParams().feedforward)),)
     out = []
     for row in _rows(rows):
         for closure in closures:
@@ -248,7 +252,7 @@ def table3_trials(
                             duration=duration,
                             controller={
                                 **(controller or {}),
-                                **({"feedforward": True} if ff else {}),
+                                "feedforward": ff,
                             },
                         )
                         labels = {

@@ -26,11 +26,13 @@ def test_the_end_game_brings_the_l_home_without_the_supervisors_corrections():
 
 
 def test_recapture_carries_home_a_torus_that_slipped_out_of_its_ring():
-    """Tuning seed 6001, six robots: the torus slips out between two robots of the ring; with
-    recapture (the default) the robots move their centres onto it and bring it home, without
-    it the ring stays closed beside the object until the timeout."""
+    """Tuning seed 6001, six robots, without the ċ feed-forward (with it this ring does not let
+    the torus go): the torus slips out between two robots of the ring; with recapture (the
+    default) the robots move their centres onto it and bring it home, without it the ring stays
+    closed beside the object until the timeout."""
 
     def trial(controller: dict) -> dict:
+        controller = {"feedforward": False, **controller}
         sc = ex.e1_scenario("torus", 6, 6001, 180.0, controller, ex.SUPERVISOR_ROWS["alone"])
         return run_inprocess(sc, scans=False)[0]
 

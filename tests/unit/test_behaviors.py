@@ -432,20 +432,14 @@ def test_controller_walks_through_approach_surround_transport_and_back():
     assert modes[3] == Mode.SURROUND
 
 
-def test_feedforward_is_off_by_default_and_adds_c_dot_when_on():
+def test_feedforward_is_on_by_default_and_adds_c_dot():
     cage = tube_cage()
     q = np.array([cage.radius, 0.0])
     c_dot = np.array([0.05, 0.0])
-    u0 = b.control_velocity(q, np.zeros((0, 2)), np.zeros(2), cage.radius, 30.0, P, c_dot)
-    u1 = b.control_velocity(
-        q,
-        np.zeros((0, 2)),
-        np.zeros(2),
-        cage.radius,
-        30.0,
-        ControllerParams(feedforward=True),
-        c_dot,
-    )
+    assert ControllerParams().feedforward
+    args = (q, np.zeros((0, 2)), np.zeros(2), cage.radius, 30.0)
+    u0 = b.control_velocity(*args, ControllerParams(feedforward=False), c_dot)
+    u1 = b.control_velocity(*args, ControllerParams(), c_dot)
     assert np.allclose(u1 - u0, c_dot)
 
 

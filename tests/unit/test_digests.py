@@ -23,11 +23,12 @@ PAPER_ROBOTS = {
     "gain_orbit_transport": 0.05,
     "endgame_recapture": None,
     "transport_recapture": None,
+    "feedforward": False,
 }
 SCENARIOS: dict[str, tuple[dict, str]] = {
     "torus, waypoint, 5 robots": (
         {"object": "torus", "robots": 5, "seed": 11, "duration": 90.0},
-        "4183bbb5a48a8137",
+        "64d062869d68a632",
     ),
     "L, governor and goal correction, 7 robots": (
         {
@@ -38,7 +39,7 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
             "reference_governor": True,
             "goal_correction": True,
         },
-        "800caf9f220ed10f",
+        "69bb5aa4e22b0a6e",
     ),
     "torus, sinusoid, global closure, 4 robots": (
         {
@@ -49,7 +50,7 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
             "trajectory": "sinusoidal",
             "global_closure": True,
         },
-        "e87feaa75b6be624",
+        "a606119e289b5778",
     ),
     "tee, the paper's robots, 8 robots": (
         {"object": "tee", "robots": 8, "seed": 14, "duration": 90.0, "controller": PAPER_ROBOTS},

@@ -114,7 +114,7 @@ def test_every_regression_the_judge_counts_is_one_a_robot_gave_a_cause_for():
     from swarm.scenario.config import Scenario
 
     # The cage of the paper's spacing and a slow orbit in TRANSPORT churns (docs/RESULTS.md).
-    churning = {"spacing_gain": 0.0, "gain_orbit_transport": 0.05}
+    churning = {"spacing_gain": 0.0, "gain_orbit_transport": 0.05, "feedforward": False}
     sc = Scenario(robots=5, seed=700_001, duration=60.0, controller=churning)
     results, _ = run_inprocess(sc, scans=False)
     causes = results["regressions_by_cause"]
