@@ -51,6 +51,18 @@ def test_table2_batch_has_at_least_the_papers_trials_per_band():
         assert {k: t.scenario[k] for k in row} == row
 
 
+def test_table3_runs_the_controllers_feedforward_unless_asked_for_both():
+    def ran(trials: list[ex.Trial]) -> set[bool]:
+        assert all(
+            t.labels["feedforward"] == t.scenario["controller"]["feedforward"] for t in trials
+        )
+        return {t.labels["feedforward"] for t in trials}
+
+    assert ran(ex.table3_trials(trials=1)) == {True}  # today's default
+    assert ran(ex.table3_trials(trials=1, controller={"feedforward": False})) == {False}
+    assert ran(ex.table3_trials(trials=1, feedforward=(False, True))) == {False, True}
+
+
 def _seeds(trials: list[ex.Trial]) -> set[int]:
     return {t.scenario["seed"] for t in trials}
 
