@@ -196,7 +196,7 @@ def test_table3_smoke_writes_table_and_figures(tmp_path):
     assert all(r["mse"] is not None for r in rows), "45 s reach TRANSPORT: errors are measured"
     assert all(r["rmse_nominal"] is not None for r in rows)
     table = (out / "table.md").read_text()
-    assert "| linear | + governor + goal correction | local | off | 1 |" in table
+    assert "| linear | + governor + goal correction | local | on | 1 |" in table
     for fig in ("fig11_object_paths.png", "fig12_robot_paths.png"):
         assert (out / fig).read_bytes()[:4] == b"\x89PNG"
 

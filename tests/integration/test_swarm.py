@@ -147,7 +147,9 @@ def test_trajectory_change_and_abort(swarm):
     run = swarm(object="torus", robots=5, trajectory="waypoint", goal=[3.0, 0.0], **LOCKSTEP)
     run.start(5)
     run.wait_phase({"transport"}, 200)
-    run.control(trajectory=Trajectory(kind="waypoint", goal=(0.0, 2.0), speed=0.05))
+    # A new goal far enough that the abort lands on the way there, however late this process
+    # sees the object turn (lockstep runs many times faster than real time).
+    run.control(trajectory=Trajectory(kind="waypoint", goal=(0.0, 4.0), speed=0.05))
     run.wait_for(
         lambda: run.truth and run.truth[-1].object.y > 0.3,
         150,
