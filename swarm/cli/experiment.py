@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import sys
 from pathlib import Path
 
 from swarm.log import configure
+from swarm.run.ledger import SEED_BLOCKS
 
 
 def _value(text: str) -> object:
@@ -21,6 +23,7 @@ def _value(text: str) -> object:
 def _experiment(args: argparse.Namespace) -> int:
     from swarm.run import batch
     from swarm.run import experiments as ex
+    from swarm.run.ledger import DEFAULT_BLOCK, SealedBlockError
     from swarm.run.results import write_outputs
 
     configure("experiment", level=args.log_level)
@@ -40,7 +43,7 @@ def _experiment(args: argparse.Namespace) -> int:
         (scenario if name in scenario_fields else overrides)[name] = _value(text)
     parameter = None
     kind = "sweep" if args.which == "ablation" else args.which
-    block = args.seeds or ex.DEFAULT_BLOCK.get(kind, "tuning")
+    block = args.seeds or DEFAULT_BLOCK.get(kind, "tuning")
     seed = ex.seed_base(block)
     supervisor_rows = [r for r in (args.rows or "").split(",") if r]
     if args.which == "table2":
@@ -67,7 +70,7 @@ def _experiment(args: argparse.Namespace) -> int:
             args.duration or 400.0,
             overrides,
             scenario,
-            rows=supervisor_rows or ("alone", "both"),
+            rows=supervisor_rows or ("alone", "both", "paper"),
         )
     elif args.which == "ablation":
         if overrides or scenario:
@@ -153,6 +156,9 @@ def _experiment(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("interrupted: finished trials are kept; run the same command to resume")
         return 130
+    except SealedBlockError as exc:
+        print(f"swarm experiment: refused: {exc}", file=sys.stderr)
+        return 2
     for path in write_outputs(args.which, rows, out, parameter):
         print(path)
     print((out / "table.md").read_text())
@@ -167,14 +173,16 @@ def add_experiment_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, help="parallel trials (default: every core)")
     p.add_argument(
         "--seeds",
-        choices=["tuning", "evaluation"],
-        help="seed block (default: evaluation for table2 and table3, tuning for sweeps and the "
-        "ablation; the block is recorded in batches.jsonl)",
+        choices=list(SEED_BLOCKS),
+        help="seed block (swarm/run/ledger.py; default: the sealed evaluation block for table2 "
+        "and table3, tuning for sweeps and the ablation). A batch on an evaluation block is "
+        "refused from a dirty tree or from other code than the one that opened the block",
     )
     p.add_argument(
         "--rows",
-        help="table2/table3: supervisor rows, of alone,governor,both (default: table2 all "
-        "three, table3 alone,both); ablation: the one row it runs (default both)",
+        help="table2/table3: rows, of alone,governor,both,paper (the paper's robots with the "
+        "method alone's supervisor; default: all four for table2, alone,both,paper for "
+        "table3); ablation: the one row it runs (default both)",
     )
     p.add_argument("--deviations", help="ablation: which deviations (default: all)")
     p.add_argument(

@@ -1,9 +1,10 @@
 """Running a batch of trials: in parallel, resumable, nothing lost to a crash or Ctrl-C.
 
 Each trial is run by the in-process runner (the real agent, world and supervisor code, in
-lockstep). Finished trials are appended to `results.jsonl`, one run report per line, as they
-complete, so an interrupted batch resumes where it stopped; `batches.jsonl` records each batch's
-machine, commit, seed block and wall time.
+lockstep). Finished trials are appended to `results.jsonl`, one run report per line with the
+provenance of the code that ran it, as they complete, so an interrupted batch resumes where it
+stopped; `batches.jsonl` records each batch's machine, provenance, seed block and wall time, and the
+seed ledger (`swarm/run/ledger.py`) each batch's block, refusing one its protocol forbids.
 """
 
 from __future__ import annotations
@@ -13,13 +14,14 @@ import multiprocessing
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from swarm.run.experiments import SEED_BLOCKS, Trial
+from swarm.run import ledger
+from swarm.run.experiments import Trial
+from swarm.run.provenance import provenance
 from swarm.scenario.config import Scenario
 
 
@@ -92,18 +94,11 @@ def _append(path: Path, row: dict[str, Any]) -> None:
 
 def machine() -> dict[str, Any]:
     """Where a batch ran (every figure says which machine it came from)."""
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        commit = ""
     return {
         "host": platform.node(),
         "cpus": os.cpu_count(),
         "python": platform.python_version(),
         "platform": platform.platform(),
-        "commit": commit,
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
     }
 
@@ -117,13 +112,19 @@ def run_batch(
     record: bool = False,
 ) -> list[dict[str, Any]]:
     """Run every trial not yet in FOLDER/results.jsonl, `workers` at a time; returns all rows.
-    With `record`, each trial run now is recorded in FOLDER/bags/<trial id>.
+    With `record`, each trial run now is recorded in FOLDER/bags/<trial id>. `seeds` names the
+    seed block the trials drew from: a batch the ledger's protocol forbids is refused
+    (`ledger.SealedBlockError`) before anything runs.
 
     Each finished trial is appended as it completes; a second call with the same trials only
     runs what is missing (resume). Batch wall times go to FOLDER/batches.jsonl.
     """
     from tqdm import tqdm
 
+    prov = provenance()  # at the start: the code the workers run
+    book = ledger.ledger_path(folder)
+    if seeds is not None:
+        ledger.check_batch(seeds, prov, ledger.read_ledger(book))
     folder.mkdir(parents=True, exist_ok=True)
     results = folder / "results.jsonl"
     traces = folder / "traces"
@@ -135,7 +136,11 @@ def run_batch(
     done = {row["id"] for row in load_results(results)}
     todo = [t for t in trials if t.id not in done]
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
-    where = machine()  # at the start: the commit whose code the workers run
+    where = machine()
+    if seeds is not None:
+        ledger.record_batch(
+            book, seeds, trials[0].experiment if trials else "", folder, len(trials), prov
+        )
     t0 = time.monotonic()
     bar = tqdm(
         total=len(trials),
@@ -163,7 +168,7 @@ def run_batch(
                         failures += 1
                         print(f"trial {trial.id} crashed: {error}", file=sys.stderr)
                         continue
-                    _append(results, row)
+                    _append(results, {**row, "provenance": prov})
                     ran += 1
                     ok += bool(row["success"])
                     bar.update(1)
@@ -182,10 +187,11 @@ def run_batch(
                 "crashed": failures,
                 "interrupted": interrupted,
                 "workers": workers,
-                "seeds": seeds,  # the seed block (SEED_BLOCKS) the trials drew from
-                "seed_base": SEED_BLOCKS.get(seeds or ""),
+                "seeds": seeds,  # the seed block (swarm/run/ledger.py) the trials drew from
+                "seed_base": None if seeds is None else ledger.seed_base(seeds),
                 "wall_time": time.monotonic() - t0,
                 "machine": where,
+                "provenance": prov,
             },
         )
     return [r for r in load_results(results) if r["id"] in wanted]

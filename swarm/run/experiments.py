@@ -1,5 +1,6 @@
 """The experiments (docs/EXPERIMENTS.md E1–E3) as lists of trials: Table II, Table III, the
-ablation of every deviation and the parameter sweeps, each on a named block of seeds.
+ablation of every deviation and the parameter sweeps, each on a named block of seeds
+(`swarm/run/ledger.py`).
 
 A `Trial` is a full `Scenario` with labels; swarm/run/batch.py runs a list of them, and tables
 and figures are made from what it leaves (`swarm/run/results.py`, `tables.py`, `figures.py`).
@@ -15,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from swarm.control.params import ControllerParams
+from swarm.run.ledger import DEFAULT_BLOCK, seed_base
 from swarm.scenario.config import Scenario
 from swarm.scenario.shapes import PAPER_OBJECTS
 
@@ -87,18 +89,33 @@ def e1_scenario(
     )
 
 
-# Seed blocks: tuning and sweeps draw from one, the reported tables from the other, and no seed is
-# in both (trial seeds are the block's base + 1000 n + i, with n <= 100 and i < 1000, so they
-# stay below 200_000 above the base). Everything tuned before the blocks existed used base 1.
-SEED_BLOCKS = {"tuning": 1, "evaluation": 700_001}
-DEFAULT_BLOCK = {"table2": "evaluation", "table3": "evaluation", "sweep": "tuning"}
-
-# What the supervisor adds to the decentralized method, as Table II's rows (scenario keys).
+# What the supervisor adds to the decentralized method, as the tables' rows (scenario keys).
 SUPERVISOR_ROWS: dict[str, dict[str, bool]] = {
     "alone": {"reference_governor": False, "goal_correction": False},
     "governor": {"reference_governor": True, "goal_correction": False},
     "both": {"reference_governor": True, "goal_correction": True},
+    "paper": {"reference_governor": False, "goal_correction": False},
 }
+# The paper's literal controller: every deviation of the robots' own switched off (eq 14 with
+# K_T = 0.05 in TRANSPORT, no end-game, no recapture, no ċ; docs/CONTROLLER.md). The `paper` row
+# runs it with the method alone's supervisor.
+PAPER_ROBOTS: dict[str, Any] = {
+    "endgame": "off",
+    "local_governor": False,
+    "spacing_gain": 0.0,
+    "gain_orbit_hold": None,
+    "gain_orbit_transport": 0.05,
+    "endgame_recapture": None,
+    "transport_recapture": None,
+    "feedforward": False,
+}
+ROW_CONTROLLER: dict[str, dict[str, Any]] = {"paper": PAPER_ROBOTS}
+
+
+def row_controller(row: str, controller: dict[str, Any] | None) -> dict[str, Any]:
+    """A row's controller overrides, then the batch's."""
+    return {**ROW_CONTROLLER.get(row, {}), **(controller or {})}
+
 
 # Every deviation from the paper, ablated one at a time against the defaults: (controller
 # overrides, scenario overrides).
@@ -128,14 +145,6 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
 }
 
 
-def seed_base(block: str) -> int:
-    """The first seed of a named block."""
-    try:
-        return SEED_BLOCKS[block]
-    except KeyError:
-        raise ValueError(f"unknown seed block {block!r}; known: {', '.join(SEED_BLOCKS)}") from None
-
-
 def _rows(rows: Iterable[str]) -> list[str]:
     rows = list(rows)
     unknown = [r for r in rows if r not in SUPERVISOR_ROWS]
@@ -148,7 +157,7 @@ def table2_trials(
     objects: Iterable[str] = ("torus", "L"),
     sizes: Iterable[int] | None = None,
     per_band: dict[tuple[str, str], int] | None = None,
-    seed: int = SEED_BLOCKS["evaluation"],
+    seed: int = seed_base(DEFAULT_BLOCK["table2"]),
     duration: float = 600.0,
     controller: dict[str, Any] | None = None,
     scenario: dict[str, Any] | None = None,
@@ -163,8 +172,9 @@ def table2_trials(
     trials = []
     for row in _rows(rows):
         extra = {**SUPERVISOR_ROWS[row], **(scenario or {})}
+        robots = row_controller(row, controller)
         for obj in objects:
-            n_min, n_max = team_sizes(obj, controller)
+            n_min, n_max = team_sizes(obj, robots)
             ns = sorted(sizes) if sizes is not None else list(range(n_min, team_top(obj) + 1))
             for band in ("small", "large"):
                 band_ns = [n for n in ns if (n <= n_max) == (band == "small")]
@@ -173,7 +183,7 @@ def table2_trials(
                 per_n = math.ceil(per_band.get((obj, band), 1) / len(band_ns))
                 for n in band_ns:
                     for i in range(per_n):
-                        sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, controller, extra)
+                        sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, robots, extra)
                         labels = {"supervisor": row, "object": obj, "n": n, "band": band}
                         trials.append(Trial(experiment, sc.as_dict(), labels))
     return trials
@@ -182,7 +192,7 @@ def table2_trials(
 def ablation_trials(
     objects: Iterable[str] = ("torus", "L"),
     per_band: int = 36,
-    seed: int = SEED_BLOCKS["tuning"],
+    seed: int = seed_base("tuning"),
     duration: float = 600.0,
     deviations: Iterable[str] = tuple(DEVIATIONS),
     row: str = "both",
@@ -212,7 +222,7 @@ def ablation_trials(
 
 def table3_trials(
     trials: int = 10,
-    seed: int = SEED_BLOCKS["evaluation"],
+    seed: int = seed_base(DEFAULT_BLOCK["table3"]),
     feedforward: Iterable[bool] | None = None,
     duration: float = 400.0,
     controller: dict[str, Any] | None = None,
@@ -224,14 +234,16 @@ def table3_trials(
     closure decided overhead (the paper's hardware runs: `global`) or by the robots (`local`);
     the first trial of each kind keeps its trace for Figs. 11 and 12. `feedforward`: the values
     of the ċ switch to run (default: the controller's, after `controller`'s overrides)."""
-    if feedforward is None:
-        feedforward = (bool((controller or {}).get("feedforward", ControllerParams().feedforward)),)
     out = []
     for row in _rows(rows):
+        robots = row_controller(row, controller)
+        ffs = feedforward
+        if ffs is None:
+            ffs = (bool(robots.get("feedforward", ControllerParams().feedforward)),)
         for closure in closures:
             if closure not in ("global", "local"):
                 raise ValueError(f"closure is global or local, got {closure!r}")
-            for ff in feedforward:
+            for ff in ffs:
                 for kind in ("linear", "sinusoidal"):
                     for i in range(trials):
                         sc = _scenario(
@@ -250,10 +262,7 @@ def table3_trials(
                             amplitude=0.5,
                             wavelength=3.0,
                             duration=duration,
-                            controller={
-                                **(controller or {}),
-                                "feedforward": ff,
-                            },
+                            controller={**robots, "feedforward": ff},
                         )
                         labels = {
                             "supervisor": row,
@@ -271,7 +280,7 @@ def sweep_trials(
     objects: Iterable[str] = ("torus", "L"),
     sizes: Iterable[str | int] = ("n_min", "n_max", N_TOP),
     trials: int = 5,
-    seed: int = SEED_BLOCKS["tuning"],
+    seed: int = seed_base("tuning"),
     duration: float = 600.0,
     controller: dict[str, Any] | None = None,
     scenario: dict[str, Any] | None = None,

@@ -16,11 +16,12 @@ from swarm.run.stats import PAPER_TABLE3, fisher_exact, paper_successes, wilson
 
 Row = dict[str, Any]
 
-ROW_ORDER = {"alone": 0, "governor": 1, "both": 2}
+ROW_ORDER = {"alone": 0, "governor": 1, "both": 2, "paper": 3}
 ROW_NAMES = {
     "alone": "method alone",
     "governor": "+ governor",
     "both": "+ governor + goal correction",
+    "paper": "the paper's robots",
 }
 
 
@@ -64,9 +65,10 @@ def row_of(r: Row) -> str:
 
 
 def _rate(rows: list[Row]) -> str:
+    """Successes k/n and their Wilson 95 % interval, two cells."""
     k, n = sum(bool(r["success"]) for r in rows), len(rows)
     lo, hi = wilson(k, n)
-    return f"{k}/{n} | {100 * k / n:.0f} % | {100 * lo:.0f}–{100 * hi:.0f} %"
+    return f"{k}/{n} ({100 * k / n:.0f} %) | {100 * lo:.0f}–{100 * hi:.0f} %"
 
 
 def _causes(rows: list[Row]) -> str:
@@ -80,15 +82,37 @@ def _causes(rows: list[Row]) -> str:
     return " / ".join(str(t) for t in totals)
 
 
+def _escapes(rows: list[Row]) -> str:
+    """Trials with an escape from the ring (ESCAPE_RULE); '–' for rows judged before it."""
+    from swarm.supervisor.judge import ESCAPE_RULE
+
+    if any(r.get("escape_rule") != ESCAPE_RULE for r in rows):
+        return "–"
+    return str(sum(1 for r in rows if (r.get("escapes") or 0) > 0))
+
+
+def _lost(rows: list[Row]) -> int:
+    return sum(bool(r.get("lost", r.get("escaped"))) for r in rows)
+
+
+CAGE_COLUMNS = (
+    "regressions: median (mean ± sd) | regressions: no adjacent / quorum / global "
+    "| overlap ticks | trials with escapes | lost"
+)
+
+
 def _cage_cells(rows: list[Row]) -> str:
-    """Regressions (median, mean; by cause), overlaps, lost, escapes and how far (max)."""
-    escaped_trials = sum(1 for r in rows if (r.get("escapes") or 0) > 0)
+    """Regressions (median, mean; by cause), overlaps, trials with escapes, lost."""
     return (
         f"{_median(rows, 'mode_regressions')} ({_mean_sd(rows, 'mode_regressions', 1)}) "
-        f"| {_causes(rows)} "
-        f"| {sum(r['overlaps'] for r in rows)} | {sum(bool(r['escaped']) for r in rows)} "
-        f"| {escaped_trials} | {_max(rows, 'max_escape')}"
+        f"| {_causes(rows)} | {sum(r['overlaps'] for r in rows)} | {_escapes(rows)} "
+        f"| {_lost(rows)}"
     )
+
+
+def _header(columns: str) -> list[str]:
+    n = columns.count("|") + 1
+    return [f"| {columns} |", "|" + "---|" * n]
 
 
 def table2_markdown(rows: list[Row]) -> str:
@@ -104,14 +128,11 @@ def table2_markdown(rows: list[Row]) -> str:
 def table2_bands_markdown(rows: list[Row]) -> str:
     """Table II: success per object, band (n ≤ n_max, n > n_max) and supervisor row, beside the
     paper with Fisher's exact p."""
-    lines = [
-        "| object | band | n | supervisor | trials | success | rate | Wilson 95 % | paper "
-        "| Fisher p | t closure (s) | t success (s) | regressions: median (mean ± sd) "
-        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
-        "| trials with escapes | max escape (m) | goal corrections "
-        "| failures: final distance to goal (m, median) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    lines = _header(
+        "object | band | n | robots and supervisor | trials | success | Wilson 95 % | paper "
+        f"| Fisher p | t success (s) | {CAGE_COLUMNS} | goal corrections "
+        "| failures: final distance to goal (m, median)"
+    )
     key = lambda r: (r["labels"]["object"], r["labels"]["band"], row_of(r))  # noqa: E731
     for (obj, band, sup), group in sorted(
         group_rows(rows, key).items(),
@@ -130,7 +151,7 @@ def table2_bands_markdown(rows: list[Row]) -> str:
             f"| {obj} | {label} | {ns[0]}–{ns[-1]} | {ROW_NAMES.get(sup, sup)} | {len(group)} "
             f"| {_rate(group)} "
             f"| {'–' if paper is None else f'{100 * paper[0] / paper[1]:.0f} % of {paper[1]}'} "
-            f"| {fisher} | {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
+            f"| {fisher} | {_median(group, 't_success')} "
             f"| {_cage_cells(group)} | {sum(r.get('goal_corrections') or 0 for r in group)} "
             f"| {_median([r for r in group if not r['success']], 'goal_distance', 2)} |"
         )
@@ -139,11 +160,10 @@ def table2_bands_markdown(rows: list[Row]) -> str:
 
 def table2_sizes_markdown(rows: list[Row]) -> str:
     """Table II per team size and supervisor row."""
-    lines = [
-        "| object | n | supervisor | trials | success | rate | Wilson 95 % | t closure "
-        "| t success | regressions (median) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    lines = _header(
+        "object | n | robots and supervisor | trials | success | Wilson 95 % | t closure "
+        "| t success | regressions (median)"
+    )
     key = lambda r: (r["labels"]["object"], r["labels"]["n"], row_of(r))  # noqa: E731
     for (obj, n, sup), group in sorted(
         group_rows(rows, key).items(),
@@ -158,17 +178,15 @@ def table2_sizes_markdown(rows: list[Row]) -> str:
 
 
 def table3_markdown(rows: list[Row]) -> str:
-    """Table III: four robots on the torus along two trajectories, by supervisor row and closure
-    rule: errors against the time-based (nominal) reference beside those against the reference
-    as the governor held it, and the time to the goal against the nominal time."""
-    lines = [
-        "| trajectory | supervisor | closure | ċ feed-forward | trials | success | rate "
-        "| Wilson 95 % | RMSE nominal (m) | RMSE held (m) | paper 'MSE (m)' | cross-track RMS (m) "
-        "| time to goal (s) | nominal time (s) | t closure (s) | regressions: median (mean ± sd) "
-        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
-        "| trials with escapes | max escape (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    """Table III: four robots on the torus along two trajectories, by row and closure rule: the
+    error against the nominal, time-based reference c(t) as MSE, RMSE, mean |e| and cross-track
+    RMS, beside the paper's figure, and the time to the goal against the nominal time."""
+    lines = _header(
+        "trajectory | robots and supervisor | closure | ċ feed-forward | trials | success "
+        "| Wilson 95 % | MSE (m²) | RMSE (m) | mean abs error (m) | cross-track RMS (m) "
+        "| paper 'MSE (m)' | time to goal / nominal (s) "
+        "| regressions: median (mean ± sd) | overlap ticks | trials with escapes | lost"
+    )
 
     def key(r: Row) -> tuple[Any, ...]:
         lab = r["labels"]
@@ -185,23 +203,22 @@ def table3_markdown(rows: list[Row]) -> str:
         lines.append(
             f"| {kind} | {ROW_NAMES.get(sup, sup)} | {closure} | {'on' if ff else 'off'} "
             f"| {len(group)} | {_rate(group)} "
-            f"| {_mean_sd(group, 'rmse_nominal')} | {_mean_sd(group, 'rmse')} "
-            f"| {PAPER_TABLE3.get(kind, '–')} | {_mean_sd(group, 'crosstrack_rms')} "
-            f"| {_median(group, 't_goal')} | {_median(group, 't_goal_nominal')} "
-            f"| {_median(group, 't_first_closure')} | {_cage_cells(group)} |"
+            f"| {_mean_sd(group, 'mse_nominal')} | {_mean_sd(group, 'rmse_nominal')} "
+            f"| {_mean_sd(group, 'mean_error_nominal')} | {_mean_sd(group, 'crosstrack_rms')} "
+            f"| {PAPER_TABLE3.get(kind, '–')} "
+            f"| {_median(group, 't_goal')} / {_median(group, 't_goal_nominal')} "
+            f"| {_median(group, 'mode_regressions')} ({_mean_sd(group, 'mode_regressions', 1)}) "
+            f"| {sum(r['overlaps'] for r in group)} | {_escapes(group)} | {_lost(group)} |"
         )
     return "\n".join(lines) + "\n"
 
 
 def ablation_markdown(rows: list[Row]) -> str:
     """Every deviation from the paper against the defaults, per object, on the same seeds."""
-    lines = [
-        "| deviation | object | trials | success | rate | Wilson 95 % | Fisher p vs defaults "
-        "| t success (s) | regressions: median (mean ± sd) "
-        "| regressions: no adjacent / quorum / global | overlap ticks | lost "
-        "| trials with escapes | max escape (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    lines = _header(
+        "deviation | object | trials | success | Wilson 95 % | Fisher p vs defaults "
+        f"| t success (s) | {CAGE_COLUMNS}"
+    )
     groups = group_rows(rows, lambda r: (r["labels"]["deviation"], r["labels"]["object"]))
     order = list(dict.fromkeys(r["labels"]["deviation"] for r in rows))
     if "defaults" in order:
@@ -225,11 +242,10 @@ def ablation_markdown(rows: list[Row]) -> str:
 
 def sweep_markdown(rows: list[Row], parameter: str) -> str:
     """E3: success per parameter value, object and team size."""
-    lines = [
-        f"| {parameter} | object | n | trials | success | rate | Wilson 95 % | t closure "
-        "| t success | regressions | overlap ticks |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    lines = _header(
+        f"{parameter} | object | n | trials | success | Wilson 95 % | t closure "
+        "| t success | regressions | overlap ticks"
+    )
     key = lambda r: (str(r["labels"][parameter]), r["labels"]["object"], r["labels"]["n"])  # noqa: E731
     for (value, obj, n), group in sorted(group_rows(rows, key).items()):
         lines.append(

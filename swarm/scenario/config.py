@@ -40,6 +40,9 @@ WORKSPACE_MARGIN = 1.0
 
 # The overhead closure's tests (swarm/supervisor/corrections.py, `overhead_closure`).
 CLOSURE_RULES = ("gaps", "object")
+# What the judge makes of an escape (swarm/supervisor/judge.py): the run's failure, as in the
+# paper, or a count only (a diagnostic run that watches what follows it).
+ESCAPE_VERDICTS = ("failure", "count")
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,7 @@ class Scenario:
     # Neighbour discovery by spatial cells of this size (m): an agent hears only the states in
     # the cells around it, not all N. 0: everyone hears everyone (the default).
     state_cells: float = 0.0
+    escape_verdict: str = "failure"  # one of ESCAPE_VERDICTS
     controller: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -109,6 +113,11 @@ class Scenario:
             raise ValueError(
                 "scenario: global_closure_hysteresis must be >= 0 (m), "
                 f"got {self.global_closure_hysteresis}"
+            )
+        if self.escape_verdict not in ESCAPE_VERDICTS:
+            raise ValueError(
+                f"scenario: escape_verdict must be one of {', '.join(ESCAPE_VERDICTS)}, "
+                f"got {self.escape_verdict!r}"
             )
         params = ControllerParams.from_dict(self.controller)  # unknown or bad names fail here
         least = max(params.sensing_radius, EXPECT_RADIUS) + CELL_MARGIN

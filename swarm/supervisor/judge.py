@@ -19,13 +19,35 @@ from swarm.control.cage import Cage
 from swarm.control.modes import REGRESSION_CAUSES, Mode
 from swarm.control.trajectory import crosstrack_distance, final_point, path_length, reference
 from swarm.protocol.messages import RobotState, Trajectory, WorldTruth
+from swarm.scenario.config import ESCAPE_VERDICTS
 
 SUCCESS_HOLD_S = 2.0  # the object within eps + l of the goal for this long: success
 LOST_MARGIN = 0.5  # the object farther than 2 r_cage + this from the reference: lost, a failure
-# Escapes are measured while at least n_min robots (and 3) are in TRANSPORT: fewer do not make a
-# cage (eq 15), and a few neighbours on one side of the ring have their centroid off the object.
-ESCAPE_MIN_ROBOTS = 3
-ESCAPE_RULE = "disc of radius r_cage about the centroid of the robots in TRANSPORT (>= n_min)"
+# An escape is the object leaving form closure: its reference point outside the polygon of the
+# robot bodies around it (every body within ESCAPE_RING r_cage, ordered by their angle about the
+# point), for ESCAPE_HOLD_S, once the cage has held it. Measured whatever the robots' modes.
+ESCAPE_RING = 2.0
+ESCAPE_HOLD_S = 0.5
+ESCAPE_RULE = (
+    f"reference point outside the polygon of the robots within {ESCAPE_RING:g} r_cage, "
+    f"for {ESCAPE_HOLD_S:g} s, once caged"
+)
+# The excursion is a diagnostic kept beside it: the reference point beyond the disc of radius
+# r_cage about the centroid of the robots in TRANSPORT, while at least n_min of them (and 3) are.
+EXCURSION_MIN_ROBOTS = 3
+EXCURSION_RULE = "disc of radius r_cage about the centroid of the robots in TRANSPORT (>= n_min)"
+
+
+def outside_ring(point: np.ndarray, centres: np.ndarray) -> bool:
+    """Whether `point` lies outside (or on) the polygon of `centres` ordered by their angle about
+    it: true when fewer than three surround it or some angular gap between consecutive centres
+    is π or more (then a line through the point has every centre on one side)."""
+    if len(centres) < 3:
+        return True
+    d = centres - point
+    angles = np.sort(np.arctan2(d[:, 1], d[:, 0]))
+    gaps = np.diff(np.concatenate([angles, angles[:1] + 2 * math.pi]))
+    return bool(gaps.max() >= math.pi)
 
 
 @dataclass(frozen=True)
@@ -56,15 +78,22 @@ class Metrics:
     t_success: float | None = None
     t_goal: float | None = None  # from the trajectory's anchor to success, simulated s
     t_goal_nominal: float | None = None  # the path's length over its speed
-    escaped: bool = False  # lost: the failure, see LOST_MARGIN
-    escapes: int = 0  # times the object left the disc of ESCAPE_RULE
-    max_escape: float = 0.0  # farthest it went beyond that disc's rim (m)
-    escape_time: float = 0.0  # simulated seconds it spent outside that disc
+    lost: bool = False  # the failure of LOST_MARGIN
+    escapes: int = 0  # times the object left form closure (ESCAPE_RULE)
+    escape_time: float = 0.0  # simulated seconds it spent outside the ring once caged
+    t_first_escape: float | None = None  # run time of the first escape (its hold met)
+    excursions: int = 0  # times the object left the disc of EXCURSION_RULE (a diagnostic)
+    max_excursion: float = 0.0  # farthest it went beyond that disc's rim (m)
+    excursion_time: float = 0.0  # simulated seconds it spent outside that disc
     goal_distance: float | None = None  # the object's distance from the goal, last measured
     min_goal_distance: float | None = None  # ... and the smallest it got
     regressions_by_robot: dict[str, dict[str, int]] = field(default_factory=dict)
-    _outside: bool = False
-    _outside_since: float | None = None  # stamp of the last tick measured outside
+    _caged: bool = False  # the ring has held the object (escapes are measured from then)
+    _escape_since: float | None = None  # stamp of the first tick of the present exit
+    _escape_last: float | None = None  # stamp of the last tick measured outside the ring
+    _escape_counted: bool = False  # the present exit is counted already
+    _excursion: bool = False
+    _excursion_since: float | None = None  # stamp of the last tick measured outside the disc
 
     def summary(self) -> dict[str, Any]:
         e, en, ct = (np.asarray(v) for v in (self.errors, self.errors_nominal, self.crosstrack))
@@ -78,17 +107,23 @@ class Metrics:
             "t_success": self.t_success,
             "t_goal": self.t_goal,
             "t_goal_nominal": self.t_goal_nominal,
-            "escaped": self.escaped,
+            "lost": self.lost,
             "escapes": self.escapes,
-            "max_escape": self.max_escape,
             "escape_time": self.escape_time,
+            "t_first_escape": self.t_first_escape,
             "escape_rule": ESCAPE_RULE,
+            "excursions": self.excursions,
+            "max_excursion": self.max_excursion,
+            "excursion_time": self.excursion_time,
+            "excursion_rule": EXCURSION_RULE,
             "goal_distance": self.goal_distance,
             "min_goal_distance": self.min_goal_distance,
             "mse": float(np.mean(e**2)) if len(e) else None,
             "rmse": rms(e),
-            "rmse_nominal": rms(en),
             "mean_error": float(np.mean(e)) if len(e) else None,
+            "mse_nominal": float(np.mean(en**2)) if len(en) else None,
+            "rmse_nominal": rms(en),
+            "mean_error_nominal": float(np.mean(en)) if len(en) else None,
             "crosstrack_rms": rms(ct),
             "overlaps": self.overlap_ticks,
             "max_simultaneous_overlaps": self.max_overlaps,
@@ -109,8 +144,16 @@ class Metrics:
 class Judge:
     """Measures one run tick by tick from the truth and the robots' published states."""
 
-    def __init__(self, cage: Cage, offset: float, duration: float) -> None:
+    def __init__(
+        self, cage: Cage, offset: float, duration: float, escape_verdict: str = "failure"
+    ) -> None:
+        if escape_verdict not in ESCAPE_VERDICTS:
+            raise ValueError(
+                f"escape_verdict must be one of {', '.join(ESCAPE_VERDICTS)}, "
+                f"got {escape_verdict!r}"
+            )
         self.cage, self.offset, self.duration = cage, offset, duration
+        self.escape_verdict = escape_verdict
         self.metrics = Metrics()
         self._last_mode: dict[str, int] = {}
         self._near_goal_since: float | None = None
@@ -149,7 +192,9 @@ class Judge:
         if modes and all(mo == Mode.TRANSPORT for mo in modes) and m.t_all_transport is None:
             m.t_all_transport = elapsed
         obj = np.array([truth.object.x, truth.object.y])
-        self._measure_escape(truth, used, obj)
+        self._measure_excursion(truth, used, obj)
+        if self._measure_escape(truth, used, obj, elapsed) and self.escape_verdict == "failure":
+            return Verdict("failure", f"object escaped the cage at {elapsed:.1f} s")
         if judged.origin is not None:
             c, _ = reference(judged, truth.stamp)
             c_nominal, _ = reference(nominal_reference(judged), truth.stamp)
@@ -159,7 +204,7 @@ class Judge:
             m.errors_nominal.append(float(np.hypot(*(obj - c_nominal))))
             m.crosstrack.append(crosstrack_distance(judged, obj))
             if err > 2 * self.cage.radius + LOST_MARGIN:
-                m.escaped = True
+                m.lost = True
                 return Verdict("failure", f"object lost by the cage (error {err:.2f} m)")
             goal = final_point(judged)
             assert goal is not None
@@ -173,6 +218,10 @@ class Judge:
                     assert judged.t0 is not None
                     m.t_goal = truth.stamp - judged.t0
                     m.t_goal_nominal = path_length(judged) / judged.speed
+                    if m.escapes:  # counted only (escape_verdict "count"): still no success
+                        return Verdict(
+                            "failure", f"object held at the goal after {m.escapes} escape(s)"
+                        )
                     return Verdict("success", "object held at the goal")
             else:
                 self._near_goal_since = None
@@ -181,21 +230,51 @@ class Judge:
         return None
 
     def _measure_escape(
+        self, truth: WorldTruth, used: dict[str, RobotState], obj: np.ndarray, elapsed: float
+    ) -> bool:
+        """ESCAPE_RULE: whether the object has just left form closure (its exit held for
+        ESCAPE_HOLD_S); the exits and the time outside are counted."""
+        m = self.metrics
+        centres = np.array([(r.x, r.y) for r in truth.robots], dtype=float).reshape(-1, 2)
+        near = centres[np.hypot(*(centres - obj).T) <= ESCAPE_RING * self.cage.radius]
+        outside = outside_ring(obj, near)
+        if not m._caged:
+            # Caged: the object inside the ring while some robot carries it.
+            m._caged = not outside and any(s.mode == Mode.TRANSPORT for s in used.values())
+            return False
+        if not outside:
+            m._escape_since = m._escape_last = None
+            m._escape_counted = False
+            return False
+        if m._escape_last is not None:
+            m.escape_time += truth.stamp - m._escape_last
+        m._escape_last = truth.stamp
+        if m._escape_since is None:
+            m._escape_since = truth.stamp
+        if m._escape_counted or truth.stamp - m._escape_since < ESCAPE_HOLD_S - 1e-9:
+            return False
+        m._escape_counted = True  # one escape per exit, counted the tick its hold is met
+        m.escapes += 1
+        if m.t_first_escape is None:
+            m.t_first_escape = elapsed
+        return True
+
+    def _measure_excursion(
         self, truth: WorldTruth, used: dict[str, RobotState], obj: np.ndarray
     ) -> None:
-        """ESCAPE_RULE: count the object's exits from the cage and how far it got."""
+        """EXCURSION_RULE: count the object's exits from that disc and how far it got."""
         m = self.metrics
         caging = [
             (r.x, r.y) for r in truth.robots if r.key in used and used[r.key].mode == Mode.TRANSPORT
         ]
-        if len(caging) < max(ESCAPE_MIN_ROBOTS, self.cage.n_min):
-            return  # no cage to escape from; an exit in progress stays one exit
+        if len(caging) < max(EXCURSION_MIN_ROBOTS, self.cage.n_min):
+            return  # no cage to leave; an exit in progress stays one exit
         centre = np.mean(np.asarray(caging), axis=0)
         beyond = float(np.hypot(*(obj - centre))) - self.cage.radius
         outside = beyond > 0.0
-        if outside and not m._outside:
-            m.escapes += 1
-        elif outside and m._outside_since is not None:
-            m.escape_time += truth.stamp - m._outside_since
-        m._outside, m._outside_since = outside, truth.stamp if outside else None
-        m.max_escape = max(m.max_escape, beyond)
+        if outside and not m._excursion:
+            m.excursions += 1
+        elif outside and m._excursion_since is not None:
+            m.excursion_time += truth.stamp - m._excursion_since
+        m._excursion, m._excursion_since = outside, truth.stamp if outside else None
+        m.max_excursion = max(m.max_excursion, beyond)

@@ -62,4 +62,5 @@ def supervisor_setup(sc: Any) -> dict[str, Any]:
         "global_closure_hysteresis": sc.global_closure_hysteresis,
         "governor": governor_for(sc),
         "goal_correction": goal_correction_for(sc),
+        "escape_verdict": sc.escape_verdict,
     }

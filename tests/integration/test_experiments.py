@@ -1,6 +1,7 @@
 """The experiment pipeline end to end: trials, parallel batch, resume after an interruption,
 tables and figures. (The batches themselves are long; here each runs a couple of short trials.)"""
 
+import itertools
 import json
 import signal
 import subprocess
@@ -11,6 +12,7 @@ import pytest
 
 from swarm.run import batch
 from swarm.run import experiments as ex
+from swarm.run.ledger import SEED_BLOCKS, block_of_seed, read_ledger
 from swarm.run.stats import wilson
 from swarm.run.tables import sweeps_summary, table2_markdown
 
@@ -67,11 +69,11 @@ def _seeds(trials: list[ex.Trial]) -> set[int]:
     return {t.scenario["seed"] for t in trials}
 
 
-def test_tuning_and_evaluation_seed_blocks_are_disjoint_in_every_experiment():
-    tuning, evaluation = ex.seed_base("tuning"), ex.seed_base("evaluation")
+def test_the_seed_blocks_are_disjoint_in_every_experiment():
     sets = {}
-    for block, base in (("tuning", tuning), ("evaluation", evaluation)):
-        sets[block] = (
+    for name in SEED_BLOCKS:
+        base = ex.seed_base(name)
+        sets[name] = (
             _seeds(ex.table2_trials(seed=base))
             | _seeds(ex.table3_trials(seed=base))
             | _seeds(ex.ablation_trials(seed=base, deviations=["defaults"]))
@@ -79,11 +81,35 @@ def test_tuning_and_evaluation_seed_blocks_are_disjoint_in_every_experiment():
             # the largest team and trial index a batch can ask for
             | _seeds(ex.table2_trials(["torus"], [100], {("torus", "large"): 999}, seed=base))
         )
-    assert not sets["tuning"] & sets["evaluation"]
-    # The default of each experiment: tables on the evaluation block, tuning on the other.
-    assert ex.DEFAULT_BLOCK == {"table2": "evaluation", "table3": "evaluation", "sweep": "tuning"}
+        assert all(block_of_seed(seed).name == name for seed in sets[name])
+    for a, b in itertools.combinations(sets, 2):
+        assert not sets[a] & sets[b], (a, b)
+    # The default of each experiment: tables on the sealed evaluation block, tuning on the other.
+    assert ex.DEFAULT_BLOCK == {
+        "table2": "evaluation-2",
+        "table3": "evaluation-2",
+        "sweep": "tuning",
+    }
+    assert SEED_BLOCKS["evaluation-2"].purpose == "evaluation"
+    assert SEED_BLOCKS["evaluation"].purpose == "tuning"  # seen: a tuning block now
     with pytest.raises(ValueError, match="unknown seed block"):
         ex.seed_base("favourite")
+
+
+def test_a_batch_on_a_block_opened_by_other_code_is_refused_and_runs_nothing(tmp_path):
+    """The ledger beside the results says evaluation-2 was opened by other code: the CLI
+    refuses the batch (or, in a dirty tree, refuses it for that) and writes no result."""
+    (tmp_path / "seed-ledger.jsonl").write_text(
+        json.dumps({"block": "evaluation-2", "code": "0" * 40, "commit": "1" * 40, "date": "then"})
+        + "\n"
+    )
+    out = tmp_path / "t2"
+    done = subprocess.run(
+        _experiment(out, "--seeds", "evaluation-2"), capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "refused" in done.stderr and "evaluation block" in done.stderr
+    assert not (out / "results.jsonl").exists()
 
 
 def test_ablation_runs_each_deviation_on_the_same_seeds_and_changes_only_it():
@@ -122,7 +148,7 @@ def _experiment(out, *extra: str) -> list[str]:
         *(sys.executable, "-m", "swarm", "experiment", "table2", "--objects", "torus"),
         *("--sizes", "5,13", "--per-band", "2", "--duration", "12", "--workers", "2"),
         *("--rows", "alone"),
-        *("--out", str(out), "--no-progress", *extra),
+        *("--out", str(out), "--no-progress", "--seeds", "tuning", *extra),
     ]
 
 
@@ -166,8 +192,12 @@ def test_table2_smoke_run_resumes_after_interruption(tmp_path):
     # The interrupted batch is on record too, with what it ran.
     assert batches[-2]["interrupted"] and batches[-2]["ran"] == len(first)
     assert not batches[-1]["interrupted"]
-    assert batches[-1]["seeds"] == "evaluation"  # the default block of table2
-    assert all(r["seed"] > ex.seed_base("evaluation") for r in rows)
+    assert batches[-1]["seeds"] == "tuning"
+    prov = batches[-1]["provenance"]
+    assert prov["commit"] and prov["code"] and set(prov["versions"]) >= {"python", "numpy"}
+    assert all(r["provenance"] == prov for r in rows[len(first) :])  # every row carries it
+    book = read_ledger(tmp_path / "seed-ledger.jsonl")  # the ledger beside the results folder
+    assert [e["block"] for e in book] == ["tuning", "tuning"] and book[0]["folder"] == "t2"
 
 
 @pytest.mark.timeout(180)
@@ -177,6 +207,7 @@ def test_table3_smoke_writes_table_and_figures(tmp_path):
         [
             *(sys.executable, "-m", "swarm", "experiment", "table3", "--trials", "1"),
             *("--duration", "45", "--out", str(out), "--no-progress", "--rows", "both"),
+            *("--seeds", "tuning"),
         ],
         capture_output=True,
         text=True,
@@ -260,7 +291,7 @@ def test_experiment_trials_can_be_recorded_one_bag_each(tmp_path):
     command = [
         *(sys.executable, "-m", "swarm", "experiment", "table2", "--objects", "torus"),
         *("--sizes", "5", "--per-band", "1", "--duration", "6", "--workers", "1"),
-        *("--rows", "alone", "--out", str(out), "--no-progress", "--record"),
+        *("--rows", "alone", "--out", str(out), "--no-progress", "--record", "--seeds", "tuning"),
     ]
     subprocess.run(command, capture_output=True, timeout=200, check=True)
     rows = batch.load_results(out / "results.jsonl")

@@ -108,7 +108,7 @@ def test_six_robots_carry_the_l_to_a_waypoint(swarm):
     run.start(6)
     data = run.wait_report(280)
     assert data["success"], data
-    assert data["overlaps"] == 0 and not data["escaped"]
+    assert data["overlaps"] == 0 and not data["lost"] and data["escapes"] == 0
     assert data["supervisor_pose_source"] == "tracker"
     # What any success must show: closure, then transport (anchored after closure), then the
     # goal held, in that order.

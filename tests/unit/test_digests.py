@@ -12,23 +12,14 @@ import json
 
 import pytest
 
+from swarm.run.experiments import PAPER_ROBOTS
 from swarm.run.inprocess import run_inprocess
 from swarm.scenario.config import Scenario
 
-PAPER_ROBOTS = {
-    "endgame": "off",
-    "local_governor": False,
-    "spacing_gain": 0.0,
-    "gain_orbit_hold": None,
-    "gain_orbit_transport": 0.05,
-    "endgame_recapture": None,
-    "transport_recapture": None,
-    "feedforward": False,
-}
 SCENARIOS: dict[str, tuple[dict, str]] = {
     "torus, waypoint, 5 robots": (
         {"object": "torus", "robots": 5, "seed": 11, "duration": 90.0},
-        "64d062869d68a632",
+        "32f47d0afd446ea9",
     ),
     "L, governor and goal correction, 7 robots": (
         {
@@ -39,7 +30,7 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
             "reference_governor": True,
             "goal_correction": True,
         },
-        "69bb5aa4e22b0a6e",
+        "e4752b12a788a692",
     ),
     "torus, sinusoid, global closure, 4 robots": (
         {
@@ -50,11 +41,11 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
             "trajectory": "sinusoidal",
             "global_closure": True,
         },
-        "a606119e289b5778",
+        "db1dfebb49cf7e99",
     ),
     "tee, the paper's robots, 8 robots": (
         {"object": "tee", "robots": 8, "seed": 14, "duration": 90.0, "controller": PAPER_ROBOTS},
-        "5bbf889d424946c4",
+        "92dfb1c8618374ab",
     ),
 }
 

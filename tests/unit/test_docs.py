@@ -83,7 +83,7 @@ def test_every_success_count_the_text_cites_is_in_a_table():
     """The prose of RESULTS.md cites counts (k/n) only as the tables give them."""
     lines = (ROOT / "docs" / "RESULTS.md").read_text().splitlines()
     tables = "\n".join(line for line in lines if line.startswith("|"))
-    cells = set(re.findall(r"\| (\d+/\d+) \|", tables))
+    cells = set(re.findall(r"\| (\d+/\d+)[ |]", tables))
     prose = "\n".join(line for line in lines if not line.startswith("|"))
     for count in re.findall(r"(?<![\w/.])(\d+/\d+)(?![\w/])", prose):
         assert count in cells, f"docs/RESULTS.md cites {count}, which no table holds"
@@ -143,3 +143,11 @@ def test_recapture_leaves_table_iii_as_the_headline_has_it():
     """RESULTS.md says Table III with the recapture switch is the headline's, cell for cell."""
     with_switch = (ROOT / "docs/results/table3-recapture/table.md").read_text()
     assert with_switch == (ROOT / "docs/results/table3-headline/table.md").read_text()
+
+
+def test_no_result_in_the_repository_breaks_the_headline_protocol():
+    """Every batch and row on an evaluation block ran on the code that opened it, from a clean
+    tree, and is in the seed ledger (swarm/run/ledger.py)."""
+    from swarm.run.ledger import violations
+
+    assert violations(ROOT / "docs" / "results") == []

@@ -1,15 +1,16 @@
-"""The judge's measurements: escapes from the TRANSPORT robots' cage, errors against the nominal
-and the held reference, time to the goal."""
+"""The judge's measurements: escapes from the ring (form closure lost) and the excursion
+diagnostic, errors against the nominal and the held reference, time to the goal."""
 
 import math
 
 import msgspec
+import numpy as np
 import pytest
 
 from swarm.control.cage import Cage
 from swarm.control.modes import Mode
 from swarm.protocol.messages import Pose2D, RobotState, RobotTruth, Trajectory, WorldTruth
-from swarm.supervisor.judge import Judge, nominal_reference
+from swarm.supervisor.judge import ESCAPE_HOLD_S, Judge, nominal_reference, outside_ring
 
 CAGE = Cage(d_min=0.6, d_max=0.6, eps=0.08, radius=0.58, n_min=5, n_max=12)
 
@@ -54,29 +55,92 @@ def ring(n: int, centre: tuple[float, float] = (0.0, 0.0), radius: float = 0.6):
     ]
 
 
+GAPPED = [p for p in ring(8) if p[1] > -0.59]  # seven of eight: the bottom one is gone
 IDLE = Trajectory(kind="waypoint", speed=0.05, goal=(5.0, 0.0))  # not anchored: no errors
 
 
-def test_an_object_outside_the_transport_ring_is_one_escape_with_its_depth_and_time():
+def _walk(judge, path, robots, modes, dt=0.05):
+    """Judge the object along `path` (one point a tick) inside fixed robots; the verdicts."""
+    verdicts = []
+    for k, obj in enumerate(path):
+        verdicts.append(judge.judge(*floor(k * dt, obj, robots, modes), IDLE, k * dt))
+    return verdicts
+
+
+def test_the_ring_polygon_test():
+    hexagon = np.array(ring(6))
+    assert not outside_ring(np.zeros(2), hexagon)
+    assert outside_ring(np.array([0.0, 0.55]), hexagon)  # beyond the chord at the top (0.52)
+    assert not outside_ring(np.array([0.58, 0.0]), hexagon)  # toward a vertex: still inside
+    assert outside_ring(np.zeros(2), hexagon[:2])  # two robots surround nothing
+    half = hexagon[hexagon[:, 1] > -0.1]  # the upper half-ring and its ends: a gap of π below
+    assert outside_ring(np.zeros(2), half)
+
+
+def test_an_object_through_a_gap_in_the_ring_is_an_escape_and_fails_the_run():
+    """Eight robots, the bottom one gone: the object is carried out through the gap and stays
+    out; the exit is one escape, the run's failure, 0.5 s after it crossed the chord."""
     judge = Judge(CAGE, 0.05, 600.0)
     T = int(Mode.TRANSPORT)
-    path = [(0.0, 0.0)] * 4 + [(0.9, 0.0)] * 10 + [(0.0, 0.0)] * 3 + [(1.0, 0.0)] * 2
-    for k, obj in enumerate(path):
-        judge.judge(*floor(k * 0.05, obj, ring(6), [T] * 6), IDLE, k * 0.05)
+    robots = GAPPED
+    path = [(0.0, 0.0)] * 4 + [(0.0, -0.1 * k) for k in range(1, 20)]
+    verdicts = _walk(judge, path, robots, [T] * 7)
     m = judge.metrics
-    assert m.escapes == 2
-    assert m.max_escape == pytest.approx(1.0 - 0.58)
-    assert m.escape_time == pytest.approx(9 * 0.05 + 1 * 0.05)
+    assert m.escapes == 1
+    failed = next(i for i, v in enumerate(verdicts) if v is not None)
+    assert verdicts[failed].phase == "failure" and "escaped" in verdicts[failed].reason
+    first_out = next(i for i, p in enumerate(path) if outside_ring(np.array(p), np.array(robots)))
+    assert (failed - first_out) * 0.05 == pytest.approx(ESCAPE_HOLD_S)
+    assert m.t_first_escape == pytest.approx(failed * 0.05)
 
 
-def test_no_cage_no_escape_fewer_than_n_min_in_transport_are_not_a_cage():
+def test_an_escape_counts_whatever_the_robots_modes_once_caged():
+    """After the cage held the object, every robot back in SURROUND: an exit still counts."""
+    judge = Judge(CAGE, 0.05, 600.0, escape_verdict="count")
+    T, S = int(Mode.TRANSPORT), int(Mode.SURROUND)
+    _walk(judge, [(0.0, 0.0)] * 2, GAPPED, [T] * 7)
+    path = [(0.0, 0.0)] * 2 + [(0.0, -1.0)] * 20 + [(0.0, 0.0)] * 3 + [(0.0, -1.0)] * 20
+    verdicts = _walk(judge, path, GAPPED, [S] * 7)
+    assert judge.metrics.escapes == 2 and not any(verdicts)  # counted, not a verdict
+    assert judge.metrics.escape_time == pytest.approx(19 * 0.05 * 2, abs=0.051)
+
+
+def test_a_millimetre_excursion_is_no_escape():
+    """1.6 mm beyond the disc of r_cage about the robots' centroid for 0.25 s, well inside the
+    ring's polygon: an excursion (the diagnostic), not an escape."""
+    judge = Judge(CAGE, 0.05, 600.0)
+    T = int(Mode.TRANSPORT)
+    path = [(0.0, 0.0)] * 4 + [(0.5816, 0.0)] * 6 + [(0.0, 0.0)] * 4
+    verdicts = _walk(judge, path, ring(6), [T] * 6)
+    m = judge.metrics
+    assert m.excursions == 1 and m.max_excursion == pytest.approx(0.0016)
+    assert m.escapes == 0 and m.escape_time == 0.0 and not any(verdicts)
+
+
+def test_a_short_exit_is_no_escape_and_nothing_before_the_cage_held():
+    judge = Judge(CAGE, 0.05, 600.0)
+    T, S = int(Mode.TRANSPORT), int(Mode.SURROUND)
+    # Outside from the start, robots only surrounding: no cage yet, nothing to escape from.
+    _walk(judge, [(0.0, -1.0)] * 30, GAPPED, [S] * 7)
+    assert judge.metrics.escapes == 0 and not judge.metrics._caged
+    # Caged, then out for 0.4 s (< the hold) and back: no escape.
+    path = [(0.0, 0.0)] * 3 + [(0.0, -1.0)] * 8 + [(0.0, 0.0)] * 3
+    assert not any(_walk(judge, path, GAPPED, [T] * 7))
+    assert judge.metrics.escapes == 0 and judge.metrics.escape_time > 0.0
+
+
+def test_the_excursion_diagnostic_needs_n_min_in_transport():
     judge = Judge(CAGE, 0.05, 600.0)
     T, S = int(Mode.TRANSPORT), int(Mode.SURROUND)
     # Four of six in TRANSPORT, all on one side: their centroid is far from the object in the
     # middle of the ring, but four are fewer than n_min = 5 and measure nothing.
-    for k in range(10):
-        judge.judge(*floor(k * 0.05, (0.0, 0.0), ring(6), [T, T, T, T, S, S]), IDLE, k * 0.05)
-    assert judge.metrics.escapes == 0 and judge.metrics.max_escape == 0.0
+    _walk(judge, [(0.0, 0.0)] * 10, ring(6), [T, T, T, T, S, S])
+    assert judge.metrics.excursions == 0 and judge.metrics.max_excursion == 0.0
+
+
+def test_an_unknown_escape_verdict_is_refused():
+    with pytest.raises(ValueError, match="escape_verdict must be one of failure, count"):
+        Judge(CAGE, 0.05, 600.0, escape_verdict="ignore")
 
 
 def test_errors_against_the_nominal_reference_ignore_the_governors_holds():
