@@ -11,6 +11,9 @@ The order of one tick k, as in the world server's lockstep loop (swarm/sim/serve
   3. every robot steps on its frame, with neighbours' states of tick k − 1;
   4. the robots' states are delivered to every other robot; the world applies the commands and
      steps.
+Between 2 and 3 the scenario's faults that are due are applied (swarm/scenario/faults.py): a
+killed or frozen robot steps no more, publishes nothing and its motors stop (the watchdog); a
+kill also takes its liveliness token away, so every other robot forgets it at once.
 """
 
 from __future__ import annotations
@@ -20,10 +23,12 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
+from swarm.control.modes import Mode
 from swarm.protocol import bus
 from swarm.protocol.messages import MotorCommand, MotorLimits, RobotState, Task, encode
 from swarm.robot.core import AgentCore
 from swarm.scenario.config import Scenario
+from swarm.scenario.faults import FaultSchedule
 from swarm.sim.floor import build_world, sensor_frames
 from swarm.supervisor.core import SupervisorCore
 from swarm.supervisor.setup import supervisor_setup
@@ -77,6 +82,8 @@ def run_inprocess(
     task_seq = sup.task.seq
     last_scan = -1e9
     states: dict[str, RobotState] = {}
+    faults = FaultSchedule(sc.faults)
+    stopped: set[str] = set()  # robots whose agent was killed or frozen
     while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
         with_scan = scans and world.config.sensors.scan_due(world.time, last_scan)
         if with_scan:
@@ -93,8 +100,22 @@ def run_inprocess(
                     tap(wire.sensors(key), frame.stamp, encode(frame))
         sup.judge(truth, {r.key: states[r.key] for r in truth.robots if r.key in states})
         task_seq = sup.task.seq  # in force from the next tick on
+        all_transport = bool(states) and all(st.mode == Mode.TRANSPORT for st in states.values())
+        for fault in faults.due(world.time, all_transport):
+            key = names[fault.robot]
+            stopped.add(key)
+            if fault.kind == "kill":
+                for core in robots.values():
+                    core.forget(key)
+            if fault.body == "removed":
+                world.remove_robot(key)
+                frames.pop(key, None)
+            faults.record(fault, key, world.time)
         states = {}
         for key, frame in frames.items():
+            if key in stopped:
+                world.set_command(key, 0.0, 0.0)
+                continue
             core = robots[key]
             state, command = core.step(frame, *core.task_for(frame.task_seq))
             v, w = limits.saturate(*command) if command else (0.0, 0.0)
@@ -110,5 +131,6 @@ def run_inprocess(
         world.step()
     results = {**sup.results(), "runner": "inprocess", "wall_time": time.monotonic() - wall0}
     results["ticks"] = world.tick
+    results["faults"] = faults.applied
     results["laser"] = scans and sc.laser
     return results, sup.trace

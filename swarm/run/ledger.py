@@ -49,12 +49,20 @@ SEED_BLOCKS: dict[str, SeedBlock] = {
         SeedBlock(
             "evaluation-2",
             2_000_001,
+            "tuning",
+            "opened at 571ede8 for a headline and abandoned before any of its results was read "
+            "(the judge changed: an escape needs the object to move, lost is measured from the "
+            "robots); its rows are not in the tree, a tuning block now",
+        ),
+        SeedBlock(
+            "evaluation-3",
+            2_200_001,
             "evaluation",
             "sealed: the headline of 2026-12-19 (docs/RESULTS.md)",
         ),
     )
 }
-DEFAULT_BLOCK = {"table2": "evaluation-2", "table3": "evaluation-2", "sweep": "tuning"}
+DEFAULT_BLOCK = {"table2": "evaluation-3", "table3": "evaluation-3", "sweep": "tuning"}
 
 
 def block(name: str) -> SeedBlock:

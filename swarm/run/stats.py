@@ -21,6 +21,9 @@ PAPER_TRIALS = {
     ("L", "large"): 80,
 }
 PAPER_TABLE3 = {"linear": 0.33, "sinusoidal": 0.38}
+# The project's own target for objects beyond the paper (no figure of the paper's to meet):
+# success in the band n <= n_max and in the band n > n_max.
+SHAPES_TARGET = {"small": 0.95, "large": 0.90}
 
 
 def wilson(successes: int, trials: int) -> tuple[float, float]:

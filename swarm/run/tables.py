@@ -12,7 +12,14 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from swarm.run.stats import PAPER_TABLE3, fisher_exact, paper_successes, wilson
+from swarm.run.stats import (
+    PAPER_TABLE2,
+    PAPER_TABLE3,
+    SHAPES_TARGET,
+    fisher_exact,
+    paper_successes,
+    wilson,
+)
 
 Row = dict[str, Any]
 
@@ -281,6 +288,85 @@ def sweeps_summary(folder: Path, defaults: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# --- the headline at a glance -------------------------------------------------------------------
+
+SUMMARY_ROWS = ("alone", "paper")  # the rows the summary shows (the full tables show them all)
+
+
+def _provenance_cells(folder: Path) -> str:
+    """A batch folder's seed block(s) and commit(s), from its batches.jsonl."""
+    batches = [json.loads(line) for line in (folder / "batches.jsonl").read_text().splitlines()]
+    blocks = sorted({b.get("seeds") or "?" for b in batches})
+    commits = sorted(
+        {(b.get("provenance") or b.get("machine") or {}).get("commit", "")[:7] for b in batches}
+    )
+    return f"{', '.join(blocks)} | {', '.join(commits)}"
+
+
+def _summary_table2(rows: list[Row], where: str) -> list[str]:
+    """The summary's lines of a Table II batch: success per object, band and row."""
+    out = []
+    groups = group_rows(rows, lambda r: (r["labels"]["object"], r["labels"]["band"], row_of(r)))
+    for (obj, band, sup), group in sorted(
+        groups.items(),
+        key=lambda i: (object_order(i[0][0]), i[0][1] != "small", ROW_ORDER[i[0][2]]),
+    ):
+        k, n = sum(bool(r["success"]) for r in group), len(group)
+        goal = PAPER_TABLE2.get((obj, band))
+        label = f"{100 * goal:.0f} %" if goal is not None else ""
+        if goal is None:
+            goal = SHAPES_TARGET[band]
+            label = f"(≥ {100 * goal:.0f} %)"
+        cut = "n ≤ n_max" if band == "small" else "n > n_max"
+        out.append(
+            f"| Table II | {obj}, {cut} | {ROW_NAMES[sup]} | {_rate(group)} | success "
+            f"| {label} | {'yes' if k >= goal * n - 1e-9 else 'no'} | {where} |"
+        )
+    return out
+
+
+def _summary_table3(rows: list[Row], where: str) -> list[str]:
+    """The summary's lines of a Table III batch: RMSE against the nominal reference per row."""
+    out = []
+    groups = group_rows(
+        rows, lambda r: (r["labels"]["trajectory"], row_of(r), r["labels"]["closure"])
+    )
+    for (kind, sup, closure), group in sorted(
+        groups.items(), key=lambda i: (i[0][0], ROW_ORDER[i[0][1]], i[0][2])
+    ):
+        rmse = statistics.fmean(_values(group, "rmse_nominal"))
+        paper = PAPER_TABLE3[kind]
+        out.append(
+            f"| Table III | {kind}, {closure} closure | {ROW_NAMES[sup]} | {_rate(group)} "
+            f"| RMSE {rmse:.3f} m | {paper} m | {'yes' if rmse <= paper else 'no'} | {where} |"
+        )
+    return out
+
+
+def summary_markdown(root: Path) -> str:
+    """Every headline number in one table: for each batch folder under ROOT, its Table II bands
+    or Table III rows of SUMMARY_ROWS, with the Wilson interval, the paper's figure (or the
+    project's target for other objects), whether it is met, the seed block, commit and folder."""
+    from swarm.run.batch import load_results
+
+    lines = _header(
+        "experiment | case | robots and supervisor | success | Wilson 95 % | measure "
+        "| paper (target) | met | seed block | commit | folder"
+    )
+    folders = sorted(p.parent for p in root.glob("*/results.jsonl"))
+    if not folders:
+        raise ValueError(f"no results folders in {root}")
+    for folder in folders:
+        rows = [r for r in load_results(folder / "results.jsonl") if row_of(r) in SUMMARY_ROWS]
+        where = f"{_provenance_cells(folder)} | `{folder.name}`"
+        experiment = rows[0]["experiment"] if rows else ""
+        if experiment == "table2":
+            lines += _summary_table2(rows, where)
+        elif experiment == "table3":
+            lines += _summary_table3(rows, where)
+    return "\n".join(lines) + "\n"
+
+
 # --- tables in documents -------------------------------------------------------------------------
 
 
@@ -310,12 +396,19 @@ def _sweeps(folder: Path) -> str:
     return sweeps_summary(folder, ControllerParams().as_dict())
 
 
+def _summary(folder: Path) -> str:
+    if not folder.is_dir():
+        raise ValueError(f"no results folder {folder}")
+    return summary_markdown(folder)
+
+
 DOC_TABLES: dict[str, Callable[[Path], str]] = {
     "table2": _from_file(table2_bands_markdown),
     "table2-sizes": _from_file(table2_sizes_markdown),
     "table3": _from_file(table3_markdown),
     "ablation": _from_file(ablation_markdown),
     "sweeps": _sweeps,  # PATH: a folder holding sweep-*/results.jsonl
+    "summary": _summary,  # PATH: a headline's folder of batch folders
 }
 _BLOCK = re.compile(
     r"(<!-- results: (?P<kind>[\w-]+) (?P<path>\S+) -->\n)(?P<body>.*?)(<!-- /results -->)",

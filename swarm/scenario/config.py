@@ -20,6 +20,7 @@ import msgspec
 
 from swarm.control.cage import Cage
 from swarm.control.params import ControllerParams
+from swarm.scenario.faults import Fault, parse_faults
 from swarm.scenario.shapes import NAMED, ObjectShape, polygon
 
 EXPECT_RADIUS = 3.5  # lockstep barrier: robots within this distance (m, truth) are waited for
@@ -87,6 +88,8 @@ class Scenario:
     # the cells around it, not all N. 0: everyone hears everyone (the default).
     state_cells: float = 0.0
     escape_verdict: str = "failure"  # one of ESCAPE_VERDICTS
+    # Robots' agents killed or frozen during the run (swarm/scenario/faults.py).
+    faults: tuple[Fault, ...] = ()
     controller: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -114,6 +117,7 @@ class Scenario:
                 "scenario: global_closure_hysteresis must be >= 0 (m), "
                 f"got {self.global_closure_hysteresis}"
             )
+        object.__setattr__(self, "faults", parse_faults(self.faults, self.robots))
         if self.escape_verdict not in ESCAPE_VERDICTS:
             raise ValueError(
                 f"scenario: escape_verdict must be one of {', '.join(ESCAPE_VERDICTS)}, "

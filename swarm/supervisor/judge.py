@@ -22,15 +22,20 @@ from swarm.protocol.messages import RobotState, Trajectory, WorldTruth
 from swarm.scenario.config import ESCAPE_VERDICTS
 
 SUCCESS_HOLD_S = 2.0  # the object within eps + l of the goal for this long: success
-LOST_MARGIN = 0.5  # the object farther than 2 r_cage + this from the reference: lost, a failure
+# Lost, a failure: once the path is anchored, the object farther than 2 r_cage + this from every
+# robot still running (nobody has it). A cage that carries it behind schedule has not lost it.
+LOST_MARGIN = 0.5
+LOST_RULE = "farther than 2 r_cage + 0.5 m from every running robot, once anchored"
 # An escape is the object leaving form closure: its reference point outside the polygon of the
 # robot bodies around it (every body within ESCAPE_RING r_cage, ordered by their angle about the
-# point), for ESCAPE_HOLD_S, once the cage has held it. Measured whatever the robots' modes.
+# point) and more than eps from where it last was inside, for ESCAPE_HOLD_S, once the cage has
+# held it. Measured whatever the robots' modes. A ring that breaks around an object at rest
+# (robots lost, or orbiting off to one side) is no escape until the object moves out.
 ESCAPE_RING = 2.0
 ESCAPE_HOLD_S = 0.5
 ESCAPE_RULE = (
-    f"reference point outside the polygon of the robots within {ESCAPE_RING:g} r_cage, "
-    f"for {ESCAPE_HOLD_S:g} s, once caged"
+    f"reference point outside the polygon of the robots within {ESCAPE_RING:g} r_cage and "
+    f"eps from where it was last inside, for {ESCAPE_HOLD_S:g} s, once caged"
 )
 # The excursion is a diagnostic kept beside it: the reference point beyond the disc of radius
 # r_cage about the centroid of the robots in TRANSPORT, while at least n_min of them (and 3) are.
@@ -78,7 +83,7 @@ class Metrics:
     t_success: float | None = None
     t_goal: float | None = None  # from the trajectory's anchor to success, simulated s
     t_goal_nominal: float | None = None  # the path's length over its speed
-    lost: bool = False  # the failure of LOST_MARGIN
+    lost: bool = False  # the failure of LOST_RULE
     escapes: int = 0  # times the object left form closure (ESCAPE_RULE)
     escape_time: float = 0.0  # simulated seconds it spent outside the ring once caged
     t_first_escape: float | None = None  # run time of the first escape (its hold met)
@@ -92,6 +97,7 @@ class Metrics:
     _escape_since: float | None = None  # stamp of the first tick of the present exit
     _escape_last: float | None = None  # stamp of the last tick measured outside the ring
     _escape_counted: bool = False  # the present exit is counted already
+    _inside_at: tuple[float, float] = (0.0, 0.0)  # where the object last was inside the ring
     _excursion: bool = False
     _excursion_since: float | None = None  # stamp of the last tick measured outside the disc
 
@@ -112,6 +118,7 @@ class Metrics:
             "escape_time": self.escape_time,
             "t_first_escape": self.t_first_escape,
             "escape_rule": ESCAPE_RULE,
+            "lost_rule": LOST_RULE,
             "excursions": self.excursions,
             "max_excursion": self.max_excursion,
             "excursion_time": self.excursion_time,
@@ -203,9 +210,17 @@ class Judge:
             m.errors.append(err)
             m.errors_nominal.append(float(np.hypot(*(obj - c_nominal))))
             m.crosstrack.append(crosstrack_distance(judged, obj))
-            if err > 2 * self.cage.radius + LOST_MARGIN:
+            running = [(r.x, r.y) for r in truth.robots if r.key in used]
+            nearest = min(
+                (math.hypot(x - obj[0], y - obj[1]) for x, y in running), default=math.inf
+            )
+            if nearest > 2 * self.cage.radius + LOST_MARGIN:
                 m.lost = True
-                return Verdict("failure", f"object lost by the cage (error {err:.2f} m)")
+                return Verdict(
+                    "failure",
+                    f"object lost by the cage (nearest running robot {nearest:.2f} m away, "
+                    f"error {err:.2f} m)",
+                )
             goal = final_point(judged)
             assert goal is not None
             m.goal_distance = float(np.hypot(*(obj - goal)))
@@ -241,8 +256,13 @@ class Judge:
         if not m._caged:
             # Caged: the object inside the ring while some robot carries it.
             m._caged = not outside and any(s.mode == Mode.TRANSPORT for s in used.values())
+            if m._caged:
+                m._inside_at = (float(obj[0]), float(obj[1]))
             return False
         if not outside:
+            m._inside_at = (float(obj[0]), float(obj[1]))
+        moved = math.dist(m._inside_at, (float(obj[0]), float(obj[1]))) > self.cage.eps
+        if not (outside and moved):
             m._escape_since = m._escape_last = None
             m._escape_counted = False
             return False

@@ -86,26 +86,27 @@ def test_the_seed_blocks_are_disjoint_in_every_experiment():
         assert not sets[a] & sets[b], (a, b)
     # The default of each experiment: tables on the sealed evaluation block, tuning on the other.
     assert ex.DEFAULT_BLOCK == {
-        "table2": "evaluation-2",
-        "table3": "evaluation-2",
+        "table2": "evaluation-3",
+        "table3": "evaluation-3",
         "sweep": "tuning",
     }
-    assert SEED_BLOCKS["evaluation-2"].purpose == "evaluation"
-    assert SEED_BLOCKS["evaluation"].purpose == "tuning"  # seen: a tuning block now
+    assert SEED_BLOCKS["evaluation-3"].purpose == "evaluation"
+    # seen, or opened and abandoned unread: tuning blocks now
+    assert SEED_BLOCKS["evaluation"].purpose == SEED_BLOCKS["evaluation-2"].purpose == "tuning"
     with pytest.raises(ValueError, match="unknown seed block"):
         ex.seed_base("favourite")
 
 
 def test_a_batch_on_a_block_opened_by_other_code_is_refused_and_runs_nothing(tmp_path):
-    """The ledger beside the results says evaluation-2 was opened by other code: the CLI
+    """The ledger beside the results says evaluation-3 was opened by other code: the CLI
     refuses the batch (or, in a dirty tree, refuses it for that) and writes no result."""
     (tmp_path / "seed-ledger.jsonl").write_text(
-        json.dumps({"block": "evaluation-2", "code": "0" * 40, "commit": "1" * 40, "date": "then"})
+        json.dumps({"block": "evaluation-3", "code": "0" * 40, "commit": "1" * 40, "date": "then"})
         + "\n"
     )
     out = tmp_path / "t2"
     done = subprocess.run(
-        _experiment(out, "--seeds", "evaluation-2"), capture_output=True, text=True, timeout=120
+        _experiment(out, "--seeds", "evaluation-3"), capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 2, done.stdout + done.stderr
     assert "refused" in done.stderr and "evaluation block" in done.stderr

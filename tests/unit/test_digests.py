@@ -19,7 +19,7 @@ from swarm.scenario.config import Scenario
 SCENARIOS: dict[str, tuple[dict, str]] = {
     "torus, waypoint, 5 robots": (
         {"object": "torus", "robots": 5, "seed": 11, "duration": 90.0},
-        "32f47d0afd446ea9",
+        "49a5a57d6aca94d5",
     ),
     "L, governor and goal correction, 7 robots": (
         {
@@ -30,7 +30,7 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
             "reference_governor": True,
             "goal_correction": True,
         },
-        "e4752b12a788a692",
+        "ae5f90b9fb52bd75",
     ),
     "torus, sinusoid, global closure, 4 robots": (
         {
@@ -41,11 +41,11 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
             "trajectory": "sinusoidal",
             "global_closure": True,
         },
-        "db1dfebb49cf7e99",
+        "df6cc6d7a3230be9",
     ),
     "tee, the paper's robots, 8 robots": (
         {"object": "tee", "robots": 8, "seed": 14, "duration": 90.0, "controller": PAPER_ROBOTS},
-        "92dfb1c8618374ab",
+        "75742b25548fe3d4",
     ),
 }
 

@@ -23,27 +23,24 @@ def test_every_results_table_matches_its_results_file(doc):
     )
 
 
-def test_results_md_carries_the_evaluation_tables_and_the_ablation():
+def test_results_md_carries_the_headline_on_a_sealed_block_and_the_ablation_on_tuning():
+    from swarm.run.ledger import SEED_BLOCKS
+
     blocks = doc_table_blocks((ROOT / "docs" / "RESULTS.md").read_text())
     kinds = {kind for kind, _ in blocks}
-    assert {"table2", "table3", "ablation"} <= kinds
+    assert {"summary", "table2", "table3", "ablation"} <= kinds
     for kind, path in blocks:
-        if kind == "sweeps":
-            continue  # a folder of sweeps, run before the seed blocks existed (RESULTS.md says)
-        rows = [json.loads(line) for line in (ROOT / path).read_text().splitlines() if line]
-        batches = (ROOT / path).with_name("batches.jsonl").read_text().splitlines()
-        blocks_used = {json.loads(b).get("seeds") for b in batches}
-        if kind in ("table2", "table2-sizes", "table3") and "-tuning/" in path:
-            # a tuning run in a table's set-up, said so by its folder's name
-            assert blocks_used == {"tuning"}, (path, blocks_used)
-            assert all(r["seed"] < 700_000 for r in rows)
-        elif kind in ("table2", "table2-sizes", "table3"):
-            assert blocks_used == {"evaluation"}, (path, blocks_used)
-            assert all(r["seed"] > 700_000 for r in rows)
-        if kind == "ablation":
-            assert blocks_used == {"tuning"}, (path, blocks_used)
-        assert all(r.get("supervisor_pose_source") == "tracker" for r in rows), path
-        assert all("escapes" in r and "max_escape" in r for r in rows), path
+        folder = ROOT / path if kind == "summary" else (ROOT / path).parent
+        for batches in sorted(folder.rglob("batches.jsonl")):
+            used = {json.loads(b).get("seeds") for b in batches.read_text().splitlines()}
+            purposes = {SEED_BLOCKS[u].purpose for u in used}
+            rows = [json.loads(line) for line in batches.with_name("results.jsonl").open()]
+            if kind == "ablation":
+                assert purposes == {"tuning"}, (path, used)
+            else:  # the headline: every table from a sealed evaluation block
+                assert purposes == {"evaluation"}, (path, used)
+                assert all(r["provenance"]["dirty"] is False for r in rows), path
+            assert all(r.get("supervisor_pose_source") == "tracker" for r in rows), path
 
 
 def test_a_changed_number_is_caught(tmp_path):
@@ -79,14 +76,35 @@ def test_every_table_in_results_md_is_made_from_a_results_file():
             assert inside, f"docs/RESULTS.md:{number}: a table outside a results block"
 
 
-def test_every_success_count_the_text_cites_is_in_a_table():
-    """The prose of RESULTS.md cites counts (k/n) only as the tables give them."""
-    lines = (ROOT / "docs" / "RESULTS.md").read_text().splitlines()
-    tables = "\n".join(line for line in lines if line.startswith("|"))
-    cells = set(re.findall(r"\| (\d+/\d+)[ |]", tables))
-    prose = "\n".join(line for line in lines if not line.startswith("|"))
-    for count in re.findall(r"(?<![\w/.])(\d+/\d+)(?![\w/])", prose):
-        assert count in cells, f"docs/RESULTS.md cites {count}, which no table holds"
+def _prose(text: str) -> str:
+    """RESULTS.md without its results blocks, fenced code, code spans and the section of
+    definitions ("How a trial is run and judged", whose numbers are the code's constants)."""
+    text = re.sub(r"<!-- results: .*?<!-- /results -->", "", text, flags=re.DOTALL)
+    text = re.sub(r"```.*?```", "", text, flags=re.DOTALL)
+    text = re.sub(r"`[^`]*`", "", text)
+    return re.sub(r"\n## How a trial is run and judged\n.*?(?=\n## )", "\n", text, flags=re.DOTALL)
+
+
+MEASURED = re.compile(r"(?<![\w.])(\d+/\d+|\d+\.\d+|\d+ ?%)(?![\w/])")
+
+
+def test_every_number_the_text_cites_is_in_a_table():
+    """The prose of RESULTS.md cites measured numbers (a count k/n, a decimal, a percentage)
+    only as the page's tables, each made from its results file, give them."""
+    text = (ROOT / "docs" / "RESULTS.md").read_text()
+    tables = "\n".join(line for line in text.splitlines() if line.startswith("|"))
+    for number in MEASURED.findall(_prose(text)):
+        assert number in tables or number.replace(" ", "") in tables.replace(" ", ""), (
+            f"docs/RESULTS.md cites {number}, which no table holds"
+        )
+
+
+def test_a_cited_number_no_table_holds_is_caught():
+    text = (ROOT / "docs" / "RESULTS.md").read_text()
+    forged = text.replace("## Decision log\n", "## Decision log\n\nThe error was 0.14321 m.\n")
+    assert "0.14321" in MEASURED.findall(_prose(forged))
+    tables = "\n".join(line for line in text.splitlines() if line.startswith("|"))
+    assert "0.14321" not in tables
 
 
 def _layout_table() -> str:
@@ -137,17 +155,3 @@ def test_the_lease_table_is_its_measurement_file():
     text = (ROOT / "docs" / "DEPLOYMENT.md").read_text()
     assert f"| {measured['10000']['median_s']:.2f} s |" in text
     assert f"| {measured['1500']['median_s']:.2f} s |" in text
-
-
-def test_recapture_leaves_table_iii_as_the_headline_has_it():
-    """RESULTS.md says Table III with the recapture switch is the headline's, cell for cell."""
-    with_switch = (ROOT / "docs/results/table3-recapture/table.md").read_text()
-    assert with_switch == (ROOT / "docs/results/table3-headline/table.md").read_text()
-
-
-def test_no_result_in_the_repository_breaks_the_headline_protocol():
-    """Every batch and row on an evaluation block ran on the code that opened it, from a clean
-    tree, and is in the seed ledger (swarm/run/ledger.py)."""
-    from swarm.run.ledger import violations
-
-    assert violations(ROOT / "docs" / "results") == []

@@ -138,6 +138,35 @@ def test_the_excursion_diagnostic_needs_n_min_in_transport():
     assert judge.metrics.excursions == 0 and judge.metrics.max_excursion == 0.0
 
 
+def test_a_ring_that_breaks_around_an_object_at_rest_is_no_escape():
+    """Three robots of eight stop publishing and their bodies are taken away; the five left sit
+    on one side: the object is outside their polygon but has not moved, so it has not escaped.
+    When it then moves out through the open side, it has."""
+    judge = Judge(CAGE, 0.05, 600.0, escape_verdict="count")
+    T, S = int(Mode.TRANSPORT), int(Mode.SURROUND)
+    _walk(judge, [(0.0, 0.0)] * 3, ring(8), [T] * 8)
+    left = [p for p in ring(8) if p[1] < 0.1]  # five robots, all at y < 0.1
+    _walk(judge, [(0.0, 0.0)] * 40, left, [S] * 5)
+    assert judge.metrics.escapes == 0
+    _walk(judge, [(0.0, 0.0)] + [(0.0, 0.1 * k) for k in range(1, 20)], left, [S] * 5)
+    assert judge.metrics.escapes == 1
+
+
+def test_a_cage_behind_schedule_has_not_lost_the_object_and_one_left_behind_has():
+    """c(t) has run 2 m ahead of the object (more than 2 r_cage + 0.5 m): with the robots around
+    the object it is not lost (the robots pace their own clocks); with every running robot gone
+    3 m ahead, it is."""
+    line = Trajectory(kind="linear", speed=0.1, length=10.0, origin=(0.0, 0.0), t0=0.0)
+    T = int(Mode.TRANSPORT)
+    judge = Judge(CAGE, 0.05, 600.0)
+    assert judge.judge(*floor(20.0, (0.0, 0.0), ring(6), [T] * 6), line, 20.0) is None
+    assert not judge.metrics.lost and judge.metrics.errors[-1] == pytest.approx(2.0)
+    judge = Judge(CAGE, 0.05, 600.0)
+    verdict = judge.judge(*floor(20.0, (0.0, 0.0), ring(6, (3.0, 0.0)), [T] * 6), line, 20.0)
+    assert verdict is not None and verdict.phase == "failure" and "lost" in verdict.reason
+    assert judge.metrics.lost
+
+
 def test_an_unknown_escape_verdict_is_refused():
     with pytest.raises(ValueError, match="escape_verdict must be one of failure, count"):
         Judge(CAGE, 0.05, 600.0, escape_verdict="ignore")

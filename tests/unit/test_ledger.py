@@ -15,20 +15,20 @@ CLEAN_B = {"commit": "2" * 40, "code": CODE_B, "dirty": False, "changed": []}
 
 
 def test_a_fresh_evaluation_block_opens_for_clean_code_and_stays_with_it():
-    check_batch("evaluation-2", CLEAN_A, [])  # fresh: opens
-    opened = [{"block": "evaluation-2", "code": CODE_A, "commit": "1" * 40, "date": "d"}]
-    check_batch("evaluation-2", CLEAN_A, opened)  # the same code: the headline's other tables
+    check_batch("evaluation-3", CLEAN_A, [])  # fresh: opens
+    opened = [{"block": "evaluation-3", "code": CODE_A, "commit": "1" * 40, "date": "d"}]
+    check_batch("evaluation-3", CLEAN_A, opened)  # the same code: the headline's other tables
     with pytest.raises(SealedBlockError, match="opened at commit 111111111"):
-        check_batch("evaluation-2", CLEAN_B, opened)
+        check_batch("evaluation-3", CLEAN_B, opened)
     check_batch("tuning", CLEAN_B, opened)  # a tuning block takes any batch
 
 
 def test_a_dirty_or_unknown_tree_cannot_run_on_an_evaluation_block():
     dirty = {**CLEAN_A, "dirty": True, "changed": ["swarm/control/fields.py"]}
     with pytest.raises(SealedBlockError, match=r"dirty tree \(swarm/control/fields.py\)"):
-        check_batch("evaluation-2", dirty, [])
+        check_batch("evaluation-3", dirty, [])
     with pytest.raises(SealedBlockError, match="needs a git checkout"):
-        check_batch("evaluation-2", {"commit": "", "code": "", "dirty": None}, [])
+        check_batch("evaluation-3", {"commit": "", "code": "", "dirty": None}, [])
     check_batch("tuning", dirty, [])
 
 
@@ -38,7 +38,7 @@ def _tree(tmp_path, entries, batches):
     for folder, prov, seeds in batches:
         (tmp_path / folder).mkdir(parents=True, exist_ok=True)
         with (tmp_path / folder / "batches.jsonl").open("a") as f:
-            f.write(json.dumps({"seeds": "evaluation-2", "provenance": prov}) + "\n")
+            f.write(json.dumps({"seeds": "evaluation-3", "provenance": prov}) + "\n")
         with (tmp_path / folder / "results.jsonl").open("a") as f:
             for seed in seeds:
                 f.write(json.dumps({"id": f"t{seed}", "seed": seed, "provenance": prov}) + "\n")
@@ -46,11 +46,11 @@ def _tree(tmp_path, entries, batches):
 
 
 def _entry(folder, prov):
-    return {"block": "evaluation-2", "folder": folder, **prov}
+    return {"block": "evaluation-3", "folder": folder, **prov}
 
 
 def test_a_headline_on_one_code_passes_and_a_reused_block_is_found(tmp_path):
-    base = ledger.seed_base("evaluation-2")
+    base = ledger.seed_base("evaluation-3")
     good = _tree(
         tmp_path / "good",
         [_entry("h/table2", CLEAN_A), _entry("h/table3", CLEAN_A)],
@@ -68,21 +68,21 @@ def test_a_headline_on_one_code_passes_and_a_reused_block_is_found(tmp_path):
 
 
 def test_a_batch_or_row_the_ledger_does_not_know_is_found(tmp_path):
-    base = ledger.seed_base("evaluation-2")
+    base = ledger.seed_base("evaluation-3")
     unrecorded = _tree(tmp_path, [_entry("h/table2", CLEAN_A)], [("x", CLEAN_A, [base + 1])])
     assert any(
-        "x: a batch on evaluation block evaluation-2 not in the ledger" in p
+        "x: a batch on evaluation block evaluation-3 not in the ledger" in p
         for p in violations(unrecorded)
     )
     forged = tmp_path / "h" / "table2"
     forged.mkdir(parents=True)
     (forged / "batches.jsonl").write_text(
-        json.dumps({"seeds": "evaluation-2", "provenance": CLEAN_A}) + "\n"
+        json.dumps({"seeds": "evaluation-3", "provenance": CLEAN_A}) + "\n"
     )
     (forged / "results.jsonl").write_text(
         json.dumps({"id": "t", "seed": base + 7, "provenance": CLEAN_B}) + "\n"
     )
-    assert any("trial t on evaluation-2 not its code's" in p for p in violations(tmp_path))
+    assert any("trial t on evaluation-3 not its code's" in p for p in violations(tmp_path))
 
 
 def test_the_ledger_is_the_nearest_one_above_a_batch(tmp_path):
@@ -97,4 +97,4 @@ def test_every_seed_block_is_a_disjoint_range():
     blocks = sorted(ledger.SEED_BLOCKS.values(), key=lambda b: b.base)
     for a, b in itertools.pairwise(blocks):
         assert a.base + ledger.BLOCK_SPAN <= b.base, (a.name, b.name)
-    assert ledger.block_of_seed(ledger.seed_base("evaluation-2") + 20_012).name == "evaluation-2"
+    assert ledger.block_of_seed(ledger.seed_base("evaluation-3") + 20_012).name == "evaluation-3"
