@@ -84,6 +84,7 @@ def run_inprocess(
     states: dict[str, RobotState] = {}
     faults = FaultSchedule(sc.faults)
     stopped: set[str] = set()  # robots whose agent was killed or frozen
+    transport_began: float | None = None  # when every running robot was first in TRANSPORT
     while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
         with_scan = scans and world.config.sensors.scan_due(world.time, last_scan)
         if with_scan:
@@ -100,8 +101,10 @@ def run_inprocess(
                     tap(wire.sensors(key), frame.stamp, encode(frame))
         sup.judge(truth, {r.key: states[r.key] for r in truth.robots if r.key in states})
         task_seq = sup.task.seq  # in force from the next tick on
-        all_transport = bool(states) and all(st.mode == Mode.TRANSPORT for st in states.values())
-        for fault in faults.due(world.time, all_transport):
+        if transport_began is None and states:
+            if all(st.mode == Mode.TRANSPORT for st in states.values()):
+                transport_began = world.time
+        for fault in faults.due(world.time, transport_began):
             key = names[fault.robot]
             stopped.add(key)
             if fault.kind == "kill":

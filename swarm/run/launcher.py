@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -18,10 +19,11 @@ from typing import Any
 import zenoh
 
 from swarm.protocol import bus
-from swarm.protocol.messages import LauncherCommand, TaskStatus
+from swarm.protocol.messages import LauncherCommand, TaskStatus, WorldCommand, encode
 from swarm.run.host_plan import HostPlan, UpOptions, host_plan
 from swarm.run.processes import ProcessGroup
 from swarm.scenario.config import Scenario
+from swarm.scenario.faults import Fault, FaultSchedule
 
 log = logging.getLogger("swarm.launcher")
 
@@ -74,6 +76,7 @@ class RoleCommands:
     options: UpOptions
     scenario: Path  # the run's scenario file, which every role reads
     report: Path
+    options_faults: tuple[Fault, ...] = ()  # the scenario's faults (the world keeps bodies)
 
     def _common(self) -> list[str]:
         plan = self.plan
@@ -92,6 +95,8 @@ class RoleCommands:
 
     def world(self) -> list[str]:
         argv = ["world", *self._common(), "--supervised"]
+        if any(f.body == "stays" for f in self.options_faults):
+            argv += ["--departed", "keep"]  # a killed robot's body stays on the floor
         if self.plan.hal == "scarab":
             ros2_config = self.plan.ros2_config or self.plan.hal_config
             argv += ["--ros2", *([ros2_config] if ros2_config else [])]
@@ -134,14 +139,19 @@ class Launch:
         self.sc_path = self.folder / "scenario.json"
         self.sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
         self.report = Path(options.report) if options.report else self.folder / "report.json"
-        self.commands = RoleCommands(plan, options, self.sc_path, self.report)
+        self.commands = RoleCommands(plan, options, self.sc_path, self.report, sc.faults)
         # Without a dashboard nobody can stop the run but the task's end.
         self.exit_when_done = options.exit_when_done or "dashboard" not in self.roles
         self.group = ProcessGroup(self.folder)
         self.status = StatusBoard()
         self.requests: list[LauncherCommand] = []
         self.agents: list[str] = []
+        self.agent_keys: dict[str, str] = {}  # robot key -> its agent's process name
         self._inbox = bus.Inbox(LauncherCommand, "up")
+        self.faults = FaultSchedule(sc.faults)
+        self.frozen: list[str] = []  # agents stopped with SIGSTOP (continued before the stop)
+        self._transport_began: float | None = None
+        self._session: zenoh.Session | None = None
 
     def run(self, stop: threading.Event) -> int:
         """Start the roles, watch until the task ends (or `stop`), stop everything; the exit
@@ -160,6 +170,7 @@ class Launch:
             if plan.env("launcher"):
                 os.environ.update(plan.env("launcher") or {})  # this process's own session
             session = bus.open_client(plan.connect, "up")
+            self._session = session
             keys = bus.Keys(plan.run)
             entities = [
                 session.declare_subscriber(keys.status, self.status.on_sample),
@@ -209,6 +220,7 @@ class Launch:
         key = key or bus.robot_key(len(self.agents))
         self.group.start(name, self.commands.agent(key), env=self.plan.env("agents", key))
         self.agents.append(name)
+        self.agent_keys[key] = name
 
     def _handle(self, msg: LauncherCommand) -> None:
         """An operator's request (the dashboard's add / remove / object buttons)."""
@@ -275,6 +287,7 @@ class Launch:
             if dead:
                 log.error("%s exited (see its log in %s); stopping the run", dead, self.folder)
                 break
+            self._apply_faults()
             if time.monotonic() - last_print >= 1.0 and status.latest is not None:
                 print(status_line(status.latest), flush=True)
                 last_print = time.monotonic()
@@ -283,7 +296,40 @@ class Launch:
                 break
             stop.wait(0.1)
 
+    def _apply_faults(self) -> None:
+        """The scenario's faults that the supervisor's status says are due, on this host's
+        agents: SIGKILL for a kill, SIGSTOP for a freeze (by PID); a removed body is taken off
+        the floor by a world command. The run time is the status's (one status period late at
+        most)."""
+        last = self.status.latest
+        if last is None or not self.faults.pending:
+            return
+        if self._transport_began is None and last.t_all_transport is not None:
+            self._transport_began = last.stamp
+        for fault in self.faults.due(last.stamp, self._transport_began):
+            key = bus.robot_key(fault.robot)
+            name = self.agent_keys.get(key)
+            if name is None:
+                continue  # another host's robot: its launcher applies it
+            proc = self.group.procs[name]
+            if fault.kind == "kill":
+                proc.kill()
+            else:
+                os.kill(proc.pid, signal.SIGSTOP)
+                self.frozen.append(name)
+            if fault.body == "removed" and self._session is not None:
+                keys = bus.Keys(self.plan.run)
+                command = WorldCommand(seq=len(self.faults.applied) + 1, action="remove", key=key)
+                self._session.put(keys.world_admin, encode(command), **bus.qos("world_admin"))
+            self.faults.record(fault, key, last.stamp)
+            print(f"fault: {fault.kind} {key} (pid {proc.pid}) at t={last.stamp:.1f} s", flush=True)
+        (self.folder / "faults.json").write_text(json.dumps(self.faults.applied, indent=2))
+
     def _stop_all(self, session: zenoh.Session | None) -> None:
+        for name in self.frozen:  # a stopped process cannot act on SIGTERM
+            proc = self.group.procs[name]
+            if proc.poll() is None:
+                os.kill(proc.pid, signal.SIGCONT)
         if "supervisor" not in self.roles and self.status.latest is not None:
             last = self.status.latest
             print(f"last status: {last.phase} at t={last.stamp:.1f} s", flush=True)
@@ -299,6 +345,9 @@ class Launch:
     def _summary(self) -> int:
         if self.report.exists():
             data = json.loads(self.report.read_text())
+            if self.faults.applied:  # the faults this launcher applied go into the report
+                data["faults"] = data.get("faults", []) + self.faults.applied
+                self.report.write_text(json.dumps(data, indent=2, default=str))
             print(json.dumps({k: data.get(k) for k in SUMMARY_KEYS}, indent=2))
             print(f"report: {self.report}")
             return 0 if data.get("success") else 1

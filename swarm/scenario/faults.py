@@ -76,23 +76,20 @@ def parse_faults(raw: Any, robots: int) -> tuple[Fault, ...]:
 
 
 class FaultSchedule:
-    """Which faults are due, from the run's clock and the robots' modes."""
+    """Which faults are due, from the run's clock and the time every robot was in TRANSPORT."""
 
     def __init__(self, faults: tuple[Fault, ...]) -> None:
         self.pending = list(faults)
         self.applied: list[dict[str, Any]] = []
-        self._phase_start: dict[str, float] = {}
 
-    def due(self, now: float, all_transport: bool) -> list[Fault]:
-        """The faults due at run time `now` (s since the start); `all_transport`: whether every
-        robot still running is in TRANSPORT now. Each fault is returned once."""
-        self._phase_start.setdefault("start", 0.0)
-        if all_transport:
-            self._phase_start.setdefault("transport", now)
+    def due(self, now: float, transport_began: float | None) -> list[Fault]:
+        """The faults due at run time `now` (s); `transport_began`: when every robot still
+        running was first in TRANSPORT (None: not yet). Each fault is returned once."""
+        began = {"start": 0.0, "transport": transport_began}
         out = []
         for f in list(self.pending):
-            began = self._phase_start.get(f.phase)
-            if began is not None and now >= began + f.after - 1e-9:
+            start = began[f.phase]
+            if start is not None and now >= start + f.after - 1e-9:
                 self.pending.remove(f)
                 out.append(f)
         return out

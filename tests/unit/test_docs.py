@@ -47,7 +47,7 @@ def test_a_changed_number_is_caught(tmp_path):
     """The check is not vacuous: one digit changed in a table is a mismatch."""
     doc = ROOT / "docs" / "RESULTS.md"
     blocks = doc_table_blocks(doc.read_text())
-    kind, path = blocks[0]
+    kind, path = next(b for b in blocks if b[0] not in ("summary", "sweeps"))
     (tmp_path / Path(path).parent).mkdir(parents=True)
     shutil.copy(ROOT / path, tmp_path / path)
     text = refresh_doc_tables(f"<!-- results: {kind} {path} -->\n<!-- /results -->\n", tmp_path)
