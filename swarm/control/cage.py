@@ -40,7 +40,7 @@ def n_ring_quorum(r_cage: float, d_min: float, params: ControllerParams) -> int:
     ([A8] with the [A4] element radius) with their neighbours: fewer leave a gap the object
     passes through."""
     require_positive(r_cage=r_cage, d_min=d_min)
-    contact = 2 * params.element_radius if params.quorum_neighbour_test == "surface" else 0.0
+    contact = params.quorum_contact
     n = 3
     while 2 * r_cage * math.sin(math.pi / n) - contact >= d_min:
         n += 1

@@ -65,6 +65,11 @@ class ControllerParams:
     # distance < D_min; a member stays until the test fails by `quorum_hysteresis` metres.
     quorum_neighbour_test: Literal["surface", "centre"] = "surface"
     quorum_hysteresis: float = 0.05
+    # The surface gap of the "surface" test: between the element discs about P ("element",
+    # |q_j - q_i| - 2 r_elem, which the bodies' real gap can exceed by up to 4 l when both face
+    # the object), or the widest gap the two bodies can leave ("widest", |q_j - q_i| + 2 l - 2 r:
+    # the object can never pass a gap the test calls closed). A deviation switch, off by default.
+    quorum_gap_rule: Literal["element", "widest"] = "element"
     # [A1] beta0 = R0^2 - |q - c|^2 ("centred", default) or R0^2 - |q|^2 ("origin", literal).
     beta0_rule: Literal["centred", "origin"] = "centred"
     # [A3] pair terms evaluate the fields at the neighbour q_j (literal) or at q_i.
@@ -197,6 +202,7 @@ class ControllerParams:
                 raise ValueError(f"ControllerParams.{name} must be an int >= 1, got {value}")
         choices = {
             "quorum_neighbour_test": ("surface", "centre"),
+            "quorum_gap_rule": ("element", "widest"),
             "beta0_rule": ("centred", "origin"),
             "pair_field_at": ("neighbour", "self"),
             "n_min_rule": ("eq15", "chord"),
@@ -211,6 +217,16 @@ class ControllerParams:
                 raise ValueError(
                     f"ControllerParams.{name} must be one of {allowed}, got {getattr(self, name)!r}"
                 )
+
+    @property
+    def quorum_contact(self) -> float:
+        """What the [A8] "surface" test takes off the distance between two points P: 2 r_elem, or
+        2 r − 2 l for the widest gap of `quorum_gap_rule`; 0 for the "centre" test."""
+        if self.quorum_neighbour_test != "surface":
+            return 0.0
+        if self.quorum_gap_rule == "widest":
+            return 2 * self.robot_radius - 2 * self.offset
+        return 2 * self.element_radius
 
     @property
     def element_radius(self) -> float:

@@ -48,7 +48,7 @@ def quorum_members(
 ) -> NDArray[np.bool_]:
     """The [A8] test on distances; `was_member` is a mask or a test by index (asked only where
     hysteresis decides)."""
-    gap = dist - 2 * params.element_radius if params.quorum_neighbour_test == "surface" else dist
+    gap = dist - params.quorum_contact
     member = gap < d_min
     if was_member is None or not params.quorum_hysteresis:
         return member
