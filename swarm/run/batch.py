@@ -9,7 +9,6 @@ seed ledger (`swarm/run/ledger.py`) each batch's block, refusing one its protoco
 
 from __future__ import annotations
 
-import json
 import multiprocessing
 import os
 import platform
@@ -22,6 +21,7 @@ from typing import Any
 from swarm.run import ledger
 from swarm.run.experiments import Trial
 from swarm.run.provenance import provenance
+from swarm.run.records import append_record, read_records
 from swarm.scenario.config import Scenario
 
 
@@ -74,22 +74,7 @@ def _guarded_trial(
 
 def load_results(path: Path) -> list[dict[str, Any]]:
     """The run reports in a results file; a torn last line (killed mid-write) is skipped."""
-    if not path.exists():
-        return []
-    rows = []
-    for line in path.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return rows
-
-
-def _append(path: Path, row: dict[str, Any]) -> None:
-    with path.open("a") as f:
-        f.write(json.dumps(row, default=str) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
+    return read_records(path)
 
 
 def machine() -> dict[str, Any]:
@@ -168,7 +153,7 @@ def run_batch(
                         failures += 1
                         print(f"trial {trial.id} crashed: {error}", file=sys.stderr)
                         continue
-                    _append(results, {**row, "provenance": prov})
+                    append_record(results, {**row, "provenance": prov})
                     ran += 1
                     ok += bool(row["success"])
                     bar.update(1)
@@ -178,7 +163,7 @@ def run_batch(
         interrupted = False
     finally:
         # Recorded even when interrupted: the trials it appended ran on this commit.
-        _append(
+        append_record(
             folder / "batches.jsonl",
             {
                 "experiment": trials[0].experiment if trials else "",

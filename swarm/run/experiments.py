@@ -138,6 +138,7 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "transport_recapture=off": ({"transport_recapture": None}, {}),
     "governor_hold_orbit=on": ({"governor_hold_orbit": True}, {}),  # a switch beside them
     "feedforward=off": ({"feedforward": False}, {}),  # the paper's robots add no ċ
+    "quorum_gap_rule=widest": ({"quorum_gap_rule": "widest"}, {}),  # a switch beside them
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),

@@ -16,12 +16,13 @@ runs it over `docs/results`.
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
+
+from swarm.run.records import append_record, read_records
 
 LEDGER_NAME = "seed-ledger.jsonl"
 BLOCK_SPAN = 200_000  # every trial seed of a block lies in [base, base + BLOCK_SPAN)
@@ -98,20 +99,7 @@ def ledger_path(folder: Path) -> Path:
 
 def read_ledger(path: Path) -> list[dict[str, Any]]:
     """The ledger's entries."""
-    return _jsonl(path)
-
-
-def _jsonl(path: Path) -> list[dict[str, Any]]:
-    """The objects of a JSON Lines file; a torn last line (killed mid-write) is skipped."""
-    if not path.is_file():
-        return []
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return out
+    return read_records(path)
 
 
 class SealedBlockError(ValueError):
@@ -163,11 +151,7 @@ def record_batch(
         "dirty": prov.get("dirty"),
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("a") as f:
-        f.write(json.dumps(entry) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
+    append_record(path, entry)
     return entry
 
 
@@ -205,7 +189,7 @@ def violations(root: Path) -> list[str]:
             if not any(e.get("folder") == folder and e["block"] == b.name for e in entries):
                 problems.append(f"{folder}: a batch on evaluation block {b.name} not in the ledger")
         results = batches.with_name("results.jsonl")
-        for row in _jsonl(results):
+        for row in read_records(results):
             b = block_of_seed(int(row.get("seed", -1)))
             if b is None or b.purpose != "evaluation":
                 continue

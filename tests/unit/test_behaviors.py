@@ -367,6 +367,19 @@ def test_quorum_hysteresis_keeps_a_member_slightly_beyond_the_threshold():
     assert b.quorum_neighbour_mask(q, nb, 0.6, P, np.array([True]))[0]
 
 
+def test_the_widest_gap_rule_refuses_a_pair_the_object_can_pass():
+    """Two robots facing each other, their points P 0.95 m apart: the element discs leave
+    0.55 m (a quorum pair for D_min 0.6), but their bodies, r = 0.15 about axles 1.05 m apart,
+    leave 0.75 m, which a torus of 0.6 passes; the widest-gap rule refuses them."""
+    q, nb = np.zeros(2), np.array([[0.95, 0.0]])
+    assert b.quorum_neighbour_mask(q, nb, 0.6, P)[0]
+    widest = ControllerParams(quorum_gap_rule="widest")
+    assert widest.quorum_contact == pytest.approx(2 * 0.15 - 2 * 0.05)
+    assert not b.quorum_neighbour_mask(q, nb, 0.6, widest)[0]
+    with pytest.raises(ValueError, match="quorum_gap_rule must be one of"):
+        ControllerParams(quorum_gap_rule="narrowest")
+
+
 @pytest.mark.parametrize("rule", ["same_sign", "literal", "tangent"])
 def test_adjacent_agents_agree_on_a_single_ring(rule):
     a = np.linspace(0, 2 * math.pi, 8, endpoint=False)
