@@ -141,7 +141,6 @@ def run_batch(
     # Spawned workers: no state (or Zenoh runtime, whose threads do not survive a fork) inherited
     # from this process.
     # Leaving the `with` terminates them, so Ctrl-C stops a batch at once; finished trials stay.
-    ran = 0
     interrupted = True
     try:
         with multiprocessing.get_context("spawn").Pool(workers) as pool:
@@ -154,7 +153,6 @@ def run_batch(
                         print(f"trial {trial.id} crashed: {error}", file=sys.stderr)
                         continue
                     append_record(results, {**row, "provenance": prov})
-                    ran += 1
                     ok += bool(row["success"])
                     bar.update(1)
                     bar.set_postfix(ok=ok)
@@ -168,7 +166,9 @@ def run_batch(
             {
                 "experiment": trials[0].experiment if trials else "",
                 "trials": len(trials),
-                "ran": ran,
+                # What this batch appended, read back: exact even when an interrupt came
+                # between a trial's line and the count.
+                "ran": len({r["id"] for r in load_results(results)} & wanted) - len(done & wanted),
                 "crashed": failures,
                 "interrupted": interrupted,
                 "workers": workers,
