@@ -303,6 +303,16 @@ def _provenance_cells(folder: Path) -> str:
     return f"{', '.join(blocks)} | {', '.join(commits)}"
 
 
+def batch_progress(folder: Path) -> tuple[int, int]:
+    """(trials in FOLDER/results.jsonl, trials its last batch asked for); a batch that has not
+    yet recorded itself (still running) counts as one trial short."""
+    from swarm.run.records import read_records
+
+    batches = read_records(folder / "batches.jsonl")
+    done = len({r["id"] for r in read_records(folder / "results.jsonl")})
+    return done, batches[-1]["trials"] if batches else done + 1  # no record yet: running
+
+
 def _summary_table2(rows: list[Row], where: str) -> list[str]:
     """The summary's lines of a Table II batch: success per object, band and row."""
     out = []
@@ -356,14 +366,25 @@ def summary_markdown(root: Path) -> str:
     folders = sorted(p.parent for p in root.glob("*/results.jsonl"))
     if not folders:
         raise ValueError(f"no results folders in {root}")
+    pending = []
+    batches = []
     for folder in folders:
+        done, wanted = batch_progress(folder)
+        if done < wanted:
+            pending.append(f"`{folder.name}` ({done} of {wanted} trials)")
+            continue
         rows = [r for r in load_results(folder / "results.jsonl") if row_of(r) in SUMMARY_ROWS]
-        where = f"{_provenance_cells(folder)} | `{folder.name}`"
         experiment = rows[0]["experiment"] if rows else ""
+        first = min((object_order(r["scenario"]["object"]) for r in rows), default=(9, ""))
+        batches.append(((experiment != "table2", first, folder.name), folder, rows, experiment))
+    for _, folder, rows, experiment in sorted(batches, key=lambda b: b[0]):
+        where = f"{_provenance_cells(folder)} | `{folder.name}`"
         if experiment == "table2":
             lines += _summary_table2(rows, where)
         elif experiment == "table3":
             lines += _summary_table3(rows, where)
+    if pending:
+        lines += ["", "Not finished, and so in no table yet: " + ", ".join(pending) + "."]
     return "\n".join(lines) + "\n"
 
 
