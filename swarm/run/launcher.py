@@ -76,7 +76,7 @@ class RoleCommands:
     options: UpOptions
     scenario: Path  # the run's scenario file, which every role reads
     report: Path
-    options_faults: tuple[Fault, ...] = ()  # the scenario's faults (the world keeps bodies)
+    faults: tuple[Fault, ...] = ()  # the scenario's faults (the world keeps bodies)
 
     def _common(self) -> list[str]:
         plan = self.plan
@@ -95,7 +95,7 @@ class RoleCommands:
 
     def world(self) -> list[str]:
         argv = ["world", *self._common(), "--supervised"]
-        if any(f.body == "stays" for f in self.options_faults):
+        if any(f.body == "stays" for f in self.faults):
             argv += ["--departed", "keep"]  # a killed robot's body stays on the floor
         if self.plan.hal == "scarab":
             ros2_config = self.plan.ros2_config or self.plan.hal_config

@@ -91,9 +91,9 @@ def _causes(rows: list[Row]) -> str:
 
 def _escapes(rows: list[Row]) -> str:
     """Trials with an escape from the ring (ESCAPE_RULE); '–' for rows judged before it."""
-    from swarm.supervisor.judge import ESCAPE_RULE
+    from swarm.supervisor.judge import ESCAPE_RULES
 
-    if any(r.get("escape_rule") != ESCAPE_RULE for r in rows):
+    if any(r.get("escape_rule") not in ESCAPE_RULES.values() for r in rows):
         return "–"
     return str(sum(1 for r in rows if (r.get("escapes") or 0) > 0))
 

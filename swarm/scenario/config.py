@@ -44,6 +44,10 @@ CLOSURE_RULES = ("gaps", "object")
 # What the judge makes of an escape (swarm/supervisor/judge.py): the run's failure, as in the
 # paper, or a count only (a diagnostic run that watches what follows it).
 ESCAPE_VERDICTS = ("failure", "count")
+# Which exits from the ring are escapes (swarm/supervisor/judge.py): "moved", the object outside
+# the ring and more than eps from where it last was inside; "left", and that place still inside
+# the ring (the object moved out of a ring that stands, not a ring that fell away from it).
+ESCAPE_TESTS = ("moved", "left")
 
 
 @dataclass(frozen=True)
@@ -88,6 +92,7 @@ class Scenario:
     # the cells around it, not all N. 0: everyone hears everyone (the default).
     state_cells: float = 0.0
     escape_verdict: str = "failure"  # one of ESCAPE_VERDICTS
+    escape_test: str = "moved"  # one of ESCAPE_TESTS
     # Robots' agents killed or frozen during the run (swarm/scenario/faults.py).
     faults: tuple[Fault, ...] = ()
     controller: dict[str, Any] = field(default_factory=dict)
@@ -118,6 +123,11 @@ class Scenario:
                 f"got {self.global_closure_hysteresis}"
             )
         object.__setattr__(self, "faults", parse_faults(self.faults, self.robots))
+        if self.escape_test not in ESCAPE_TESTS:
+            raise ValueError(
+                f"scenario: escape_test must be one of {', '.join(ESCAPE_TESTS)}, "
+                f"got {self.escape_test!r}"
+            )
         if self.escape_verdict not in ESCAPE_VERDICTS:
             raise ValueError(
                 f"scenario: escape_verdict must be one of {', '.join(ESCAPE_VERDICTS)}, "

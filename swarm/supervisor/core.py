@@ -65,6 +65,7 @@ class SupervisorCore:
         robot_radius: float = 0.15,
         announce: Callable[[Task], None] | None = None,
         escape_verdict: str = "failure",
+        escape_test: str = "moved",
     ) -> None:
         self.cage, self.offset, self.duration = cage, offset, duration
         self.robot_radius = robot_radius
@@ -88,7 +89,7 @@ class SupervisorCore:
             global_closure=False if global_closure else None,
             cage_radius=cage.radius,
         )
-        self.judge_ = Judge(cage, offset, duration, escape_verdict)
+        self.judge_ = Judge(cage, offset, duration, escape_verdict, escape_test)
         self.phase = "idle" if not autostart else "approach"
         self.reason = ""
         self.t_start: float | None = None

@@ -19,7 +19,7 @@ from swarm.control.cage import Cage
 from swarm.control.modes import REGRESSION_CAUSES, Mode
 from swarm.control.trajectory import crosstrack_distance, final_point, path_length, reference
 from swarm.protocol.messages import RobotState, Trajectory, WorldTruth
-from swarm.scenario.config import ESCAPE_VERDICTS
+from swarm.scenario.config import ESCAPE_TESTS, ESCAPE_VERDICTS
 
 SUCCESS_HOLD_S = 2.0  # the object within eps + l of the goal for this long: success
 # Lost, a failure: once the path is anchored, the object farther than 2 r_cage + this from every
@@ -33,10 +33,18 @@ LOST_RULE = "farther than 2 r_cage + 0.5 m from every running robot, once anchor
 # (robots lost, or orbiting off to one side) is no escape until the object moves out.
 ESCAPE_RING = 2.0
 ESCAPE_HOLD_S = 0.5
-ESCAPE_RULE = (
-    f"reference point outside the polygon of the robots within {ESCAPE_RING:g} r_cage and "
-    f"eps from where it was last inside, for {ESCAPE_HOLD_S:g} s, once caged"
-)
+ESCAPE_RULES = {  # the run report's words for each of ESCAPE_TESTS
+    "moved": (
+        f"reference point outside the polygon of the robots within {ESCAPE_RING:g} r_cage and "
+        f"eps from where it was last inside, for {ESCAPE_HOLD_S:g} s, once caged"
+    ),
+    "left": (
+        f"reference point outside the polygon of the robots within {ESCAPE_RING:g} r_cage, "
+        f"eps from where it was last inside and that place inside it, for {ESCAPE_HOLD_S:g} s, "
+        "once caged"
+    ),
+}
+ESCAPE_RULE = ESCAPE_RULES["moved"]  # the default test's
 # The excursion is a diagnostic kept beside it: the reference point beyond the disc of radius
 # r_cage about the centroid of the robots in TRANSPORT, while at least n_min of them (and 3) are.
 EXCURSION_MIN_ROBOTS = 3
@@ -87,6 +95,7 @@ class Metrics:
     escapes: int = 0  # times the object left form closure (ESCAPE_RULE)
     escape_time: float = 0.0  # simulated seconds it spent outside the ring once caged
     t_first_escape: float | None = None  # run time of the first escape (its hold met)
+    escape_rule: str = ESCAPE_RULE  # the test the escapes were counted by (ESCAPE_RULES)
     excursions: int = 0  # times the object left the disc of EXCURSION_RULE (a diagnostic)
     max_excursion: float = 0.0  # farthest it went beyond that disc's rim (m)
     excursion_time: float = 0.0  # simulated seconds it spent outside that disc
@@ -117,7 +126,7 @@ class Metrics:
             "escapes": self.escapes,
             "escape_time": self.escape_time,
             "t_first_escape": self.t_first_escape,
-            "escape_rule": ESCAPE_RULE,
+            "escape_rule": self.escape_rule,
             "lost_rule": LOST_RULE,
             "excursions": self.excursions,
             "max_excursion": self.max_excursion,
@@ -152,16 +161,25 @@ class Judge:
     """Measures one run tick by tick from the truth and the robots' published states."""
 
     def __init__(
-        self, cage: Cage, offset: float, duration: float, escape_verdict: str = "failure"
+        self,
+        cage: Cage,
+        offset: float,
+        duration: float,
+        escape_verdict: str = "failure",
+        escape_test: str = "moved",
     ) -> None:
+        if escape_test not in ESCAPE_TESTS:
+            raise ValueError(
+                f"escape_test must be one of {', '.join(ESCAPE_TESTS)}, got {escape_test!r}"
+            )
         if escape_verdict not in ESCAPE_VERDICTS:
             raise ValueError(
                 f"escape_verdict must be one of {', '.join(ESCAPE_VERDICTS)}, "
                 f"got {escape_verdict!r}"
             )
         self.cage, self.offset, self.duration = cage, offset, duration
-        self.escape_verdict = escape_verdict
-        self.metrics = Metrics()
+        self.escape_verdict, self.escape_test = escape_verdict, escape_test
+        self.metrics = Metrics(escape_rule=ESCAPE_RULES[escape_test])
         self._last_mode: dict[str, int] = {}
         self._near_goal_since: float | None = None
 
@@ -262,6 +280,10 @@ class Judge:
         if not outside:
             m._inside_at = (float(obj[0]), float(obj[1]))
         moved = math.dist(m._inside_at, (float(obj[0]), float(obj[1]))) > self.cage.eps
+        if moved and outside and self.escape_test == "left":  # the ring where it was stands
+            was = np.asarray(m._inside_at)
+            ring = centres[np.hypot(*(centres - was).T) <= ESCAPE_RING * self.cage.radius]
+            moved = not outside_ring(was, ring)
         if not (outside and moved):
             m._escape_since = m._escape_last = None
             m._escape_counted = False

@@ -63,4 +63,5 @@ def supervisor_setup(sc: Any) -> dict[str, Any]:
         "governor": governor_for(sc),
         "goal_correction": goal_correction_for(sc),
         "escape_verdict": sc.escape_verdict,
+        "escape_test": sc.escape_test,
     }

@@ -215,3 +215,22 @@ def test_every_regression_the_judge_counts_is_one_a_robot_gave_a_cause_for():
     assert results["mode_regressions"] > 0
     assert sum(causes.values()) == results["mode_regressions"]
     assert causes["global_closure"] == 0  # local closure: the supervisor never decided it
+
+
+def test_the_left_test_counts_an_object_moving_out_of_a_ring_that_stands_only():
+    """Under `escape_test = "left"` an object pushed out through a gap of a ring that stands is an
+    escape; one the robots leave behind, all on one side, and nudge is not (under "moved" it is)."""
+    T, S = int(Mode.TRANSPORT), int(Mode.SURROUND)
+    through = [(0.0, 0.0)] * 4 + [(0.0, -0.1 * k) for k in range(1, 20)]
+    for test, nudged_escapes in (("moved", 1), ("left", 0)):
+        judge = Judge(CAGE, 0.05, 600.0, escape_verdict="count", escape_test=test)
+        _walk(judge, through, GAPPED, [T] * 7)
+        assert judge.metrics.escapes == 1, test
+        judge = Judge(CAGE, 0.05, 600.0, escape_verdict="count", escape_test=test)
+        _walk(judge, [(0.0, 0.0)] * 3, ring(8), [T] * 8)
+        one_side = [p for p in ring(8) if p[0] > 0.1]  # three robots east of the object
+        _walk(judge, [(0.0, 0.0)] + [(-0.01 * k, 0.0) for k in range(1, 20)], one_side, [S] * 3)
+        assert judge.metrics.escapes == nudged_escapes, test
+        assert judge.metrics.summary()["escape_rule"].count("that place inside") == (test == "left")
+    with pytest.raises(ValueError, match="escape_test must be one of moved, left"):
+        Judge(CAGE, 0.05, 600.0, escape_test="crossed")
