@@ -109,7 +109,7 @@ def run_batch(
     prov = provenance()  # at the start: the code the workers run
     book = ledger.ledger_path(folder)
     if seeds is not None:
-        ledger.check_batch(seeds, prov, ledger.read_ledger(book))
+        ledger.check_batch(seeds, prov, ledger.known_entries(book))
     folder.mkdir(parents=True, exist_ok=True)
     results = folder / "results.jsonl"
     traces = folder / "traces"

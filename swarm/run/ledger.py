@@ -97,6 +97,19 @@ def ledger_path(folder: Path) -> Path:
     return folder.parent / LEDGER_NAME
 
 
+def known_entries(book: Path, repository: Path | None = None) -> list[dict[str, Any]]:
+    """Every entry a batch writing to the ledger BOOK must respect: BOOK's, then those of the
+    checkout's own ledger (REPOSITORY/docs/results; default: the running package's checkout), so
+    a block the repository sealed stays sealed for a batch whose results go elsewhere."""
+    from swarm.run.provenance import checkout
+
+    own = (repository or checkout()) / "docs" / "results" / LEDGER_NAME
+    entries = read_ledger(book)
+    if own.is_file() and own.resolve() != book.resolve():
+        entries += read_ledger(own)
+    return entries
+
+
 def read_ledger(path: Path) -> list[dict[str, Any]]:
     """The ledger's entries."""
     return read_records(path)

@@ -98,3 +98,16 @@ def test_every_seed_block_is_a_disjoint_range():
     for a, b in itertools.pairwise(blocks):
         assert a.base + ledger.BLOCK_SPAN <= b.base, (a.name, b.name)
     assert ledger.block_of_seed(ledger.seed_base("evaluation-3") + 20_012).name == "evaluation-3"
+
+
+def test_a_block_the_repository_sealed_stays_sealed_for_results_written_elsewhere(tmp_path):
+    """Results going to a folder with a ledger of its own: the checkout's ledger still counts."""
+    repo = tmp_path / "repo"
+    (repo / "docs" / "results").mkdir(parents=True)
+    opened = {"block": "evaluation-3", "code": CODE_A, "commit": "1" * 40, "date": "d"}
+    (repo / "docs" / "results" / ledger.LEDGER_NAME).write_text(json.dumps(opened) + "\n")
+    book = tmp_path / "elsewhere" / ledger.LEDGER_NAME
+    entries = ledger.known_entries(book, repository=repo)
+    assert entries == [opened]
+    with pytest.raises(SealedBlockError, match="opened at commit"):
+        check_batch("evaluation-3", CLEAN_B, entries)
