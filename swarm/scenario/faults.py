@@ -62,7 +62,7 @@ def parse_faults(raw: Any, robots: int) -> tuple[Fault, ...]:
         elif isinstance(item, dict):
             try:
                 out.append(Fault(**item))
-            except TypeError as exc:
+            except (TypeError, ValueError) as exc:
                 raise ValueError(f"scenario: faults: {exc}") from None
         else:
             raise ValueError(f"scenario: faults: each is a table, got {item!r}")
