@@ -86,6 +86,17 @@ def _experiment(args: argparse.Namespace) -> int:
         )
         if len(supervisor_rows) > 1:
             raise ValueError("ablation runs one supervisor row (--rows ROW)")
+    elif args.which == "faults":
+        trials = ex.faults_trials(
+            objects,
+            [int(e) for e in (args.sizes or "1,2,3").split(",")],
+            args.trials or 10,
+            seed,
+            args.duration or 600.0,
+            [d for d in (args.deviations or "defaults").split(",") if d],
+            overrides,
+            scenario,
+        )
     elif args.which == "sweep":
         if not args.param or not args.values:
             raise ValueError("sweep needs --param NAME and --values V1,V2,...")
@@ -168,7 +179,9 @@ def _experiment(args: argparse.Namespace) -> int:
 def add_experiment_command(sub: argparse._SubParsersAction) -> None:
     """The paper's experiments as batches, and their reports."""
     p = sub.add_parser("experiment", help="run the paper's experiments (E1-E3) as batches")
-    p.add_argument("which", choices=["table2", "table3", "ablation", "sweep", "report", "sweeps"])
+    p.add_argument(
+        "which", choices=["table2", "table3", "ablation", "faults", "sweep", "report", "sweeps"]
+    )
     p.add_argument("--out", help="results folder (default results/<experiment>)")
     p.add_argument("--workers", type=int, help="parallel trials (default: every core)")
     p.add_argument(
@@ -184,7 +197,10 @@ def add_experiment_command(sub: argparse._SubParsersAction) -> None:
         "method alone's supervisor; default: all four for table2, alone,both,paper for "
         "table3); ablation: the one row it runs (default both)",
     )
-    p.add_argument("--deviations", help="ablation: which deviations (default: all)")
+    p.add_argument(
+        "--deviations",
+        help="ablation: which deviations (default: all); faults: which (default: defaults)",
+    )
     p.add_argument(
         "--format",
         choices=["csv", "parquet"],
@@ -196,11 +212,15 @@ def add_experiment_command(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--duration", type=float, help="simulated timeout per trial (s)")
     p.add_argument("--objects", default="torus,L")
-    p.add_argument("--sizes", help="table2: team sizes (default n_min..20); sweep: n_min,n_max,20")
+    p.add_argument(
+        "--sizes",
+        help="table2: team sizes (default n_min..20); sweep: n_min,n_max,20; "
+        "faults: robots beyond n_min (default 1,2,3)",
+    )
     p.add_argument(
         "--per-band", type=int, help="table2: trials per band instead of the paper's; ablation: 36"
     )
-    p.add_argument("--trials", type=int, help="trials per cell (table3: 10, sweep: 5)")
+    p.add_argument("--trials", type=int, help="trials per cell (table3: 10, sweep: 5, faults: 10)")
     p.add_argument("--ablation", action="store_true", help="table3: also with ċ feed-forward")
     p.add_argument("--param", help="sweep: controller parameter")
     p.add_argument("--values", help="sweep: comma-separated values")

@@ -183,7 +183,7 @@ class CagingController:
                 p,
                 reference_velocity if new_mode == Mode.TRANSPORT else None,
                 p.orbit_gain(new_mode, holding),
-                self._spacing(q, centre, cage, new_mode),
+                self._spacing(q, centre, cage, new_mode, neighbours, dist2),
             )
         v, w = unicycle_command(u, theta, p.offset, p.v_max, p.w_max)
         return Decision(
@@ -200,26 +200,43 @@ class CagingController:
             left_transport=left,
         )
 
-    def _spacing(self, q: Array, centre: Array, cage: Cage, mode: Mode) -> Array | None:
-        """The even-spacing velocity (`spacing_gain`): along t_i, towards the middle of i± on the
-        ring; None when off, not caging, or an adjacent agent is off the ring."""
+    def _spacing(
+        self,
+        q: Array,
+        centre: Array,
+        cage: Cage,
+        mode: Mode,
+        neighbours: NeighbourStates,
+        dist2: Array,
+    ) -> Array | None:
+        """The even-spacing velocity (`spacing_gain`): along t_i, towards the middle of the
+        neighbours ahead and behind on the ring (`spacing_neighbours`); None when off, not
+        caging, or no such pair."""
         p = self.params
-        if not p.spacing_gain or mode == Mode.APPROACH or self._adjacent_at is None:
-            return None
-        ahead, behind = self._adjacent_at
-        if (
-            max(
-                distance_to_cage(ahead, centre, cage.radius),
-                distance_to_cage(behind, centre, cage.radius),
-            )
-            > p.d_near
-        ):
+        if not p.spacing_gain or mode == Mode.APPROACH:
             return None
         angle = math.atan2(q[1] - centre[1], q[0] - centre[0])
-        plus = _wrap_angle(math.atan2(ahead[1] - centre[1], ahead[0] - centre[0]) - angle)
-        minus = _wrap_angle(angle - math.atan2(behind[1] - centre[1], behind[0] - centre[0]))
-        if plus <= 0 or minus <= 0:
-            return None  # i± not on their sides of the circle (a robot off the ring's order)
+        if p.spacing_neighbours == "ring":
+            gaps = ring_gaps(q, centre, cage.radius, neighbours, dist2, p)
+            if gaps is None:
+                return None
+            plus, minus = gaps
+        else:
+            if self._adjacent_at is None:
+                return None
+            ahead, behind = self._adjacent_at
+            if (
+                max(
+                    distance_to_cage(ahead, centre, cage.radius),
+                    distance_to_cage(behind, centre, cage.radius),
+                )
+                > p.d_near
+            ):
+                return None
+            plus = _wrap_angle(math.atan2(ahead[1] - centre[1], ahead[0] - centre[0]) - angle)
+            minus = _wrap_angle(angle - math.atan2(behind[1] - centre[1], behind[0] - centre[0]))
+            if plus <= 0 or minus <= 0:
+                return None  # i± not on their sides of the circle (a robot off the ring's order)
         _, t_i = frame_vectors(q, centre)
         return t_i * (p.spacing_gain * cage.radius * (plus - minus) / 2)
 
@@ -249,6 +266,33 @@ class CagingController:
         if a is not None and b is not None:
             self._adjacent_at = (neighbours.positions[idx[a]], neighbours.positions[idx[b]])
         return quorum, closed, plus_id, minus_id
+
+
+def ring_gaps(
+    q: Array,
+    centre: Array,
+    radius: float,
+    neighbours: NeighbourStates,
+    dist2: Array,
+    params: ControllerParams,
+) -> tuple[float, float] | None:
+    """Δ⁺, Δ⁻ for `spacing_neighbours = "ring"`: the angles about c to the nearest caging
+    neighbour ahead (along t_i) and behind, among those in sensing range within d_near of the
+    circle; None when there is none."""
+    rel = neighbours.positions - centre
+    on_ring = (
+        (neighbours.modes != int(Mode.APPROACH))
+        & (dist2 <= params.sensing_radius**2)
+        & (np.abs(np.sqrt(np.add.reduce(rel * rel, axis=1)) - radius) <= params.d_near)
+    )
+    if not on_ring.any():
+        return None
+    angle = math.atan2(q[1] - centre[1], q[0] - centre[0])
+    ahead = (np.arctan2(rel[on_ring, 1], rel[on_ring, 0]) - angle) % (2 * math.pi)
+    ahead = ahead[ahead > 0]  # a neighbour at the robot's own angle is neither
+    if len(ahead) == 0:
+        return None
+    return float(ahead.min()), float((2 * math.pi - ahead).min())
 
 
 def _wrap_angle(a: float) -> float:

@@ -96,6 +96,12 @@ class ControllerParams:
     # k_s r_cage (Δ⁺ − Δ⁻)/2, Δ± the angles about c to i+ ahead and i− behind (k_s, 1/s; 0:
     # the paper).
     spacing_gain: float = 0.5
+    # Which neighbours the even spacing measures Δ± to: the adjacent agents i± of the quorum
+    # ("quorum": members only, so a ring with a gap wider than D_min never spreads across it), or
+    # the nearest caging neighbours on the ring ahead and behind about c, whatever the gap
+    # ("ring": survivors of a cage that lost members spread to close the hole). A deviation
+    # switch, off by default.
+    spacing_neighbours: Literal["quorum", "ring"] = "quorum"
     # Deviations (named): the robot's own reference (swarm/control/reference.py). The paper's
     # robots follow the broadcast c(t) as it is. `local_governor`: each robot's clock on the
     # path runs at a rate that falls from 1 to 0 as the error between c and its view of the
@@ -203,6 +209,7 @@ class ControllerParams:
         choices = {
             "quorum_neighbour_test": ("surface", "centre"),
             "quorum_gap_rule": ("element", "widest"),
+            "spacing_neighbours": ("quorum", "ring"),
             "beta0_rule": ("centred", "origin"),
             "pair_field_at": ("neighbour", "self"),
             "n_min_rule": ("eq15", "chord"),

@@ -1,6 +1,6 @@
-"""The experiments (docs/EXPERIMENTS.md E1–E3) as lists of trials: Table II, Table III, the
-ablation of every deviation and the parameter sweeps, each on a named block of seeds
-(`swarm/run/ledger.py`).
+"""The experiments (docs/EXPERIMENTS.md E1–E3, E5) as lists of trials: Table II, Table III, the
+ablation of every deviation, the parameter sweeps and the faults study, each on a named block of
+seeds (`swarm/run/ledger.py`).
 
 A `Trial` is a full `Scenario` with labels; swarm/run/batch.py runs a list of them, and tables
 and figures are made from what it leaves (`swarm/run/results.py`, `tables.py`, `figures.py`).
@@ -12,13 +12,15 @@ import hashlib
 import json
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from swarm.control.params import ControllerParams
 from swarm.run.ledger import DEFAULT_BLOCK, seed_base
 from swarm.scenario.config import Scenario
+from swarm.scenario.faults import Fault
 from swarm.scenario.shapes import PAPER_OBJECTS
+from swarm.scenario.streams import Streams
 
 N_TOP = 20  # the paper's largest team
 N_CAP = 100  # the largest team of the other objects
@@ -139,6 +141,7 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "governor_hold_orbit=on": ({"governor_hold_orbit": True}, {}),  # a switch beside them
     "feedforward=off": ({"feedforward": False}, {}),  # the paper's robots add no ċ
     "quorum_gap_rule=widest": ({"quorum_gap_rule": "widest"}, {}),  # a switch beside them
+    "spacing_neighbours=ring": ({"spacing_neighbours": "ring"}, {}),  # a switch beside them
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),
@@ -299,4 +302,61 @@ def sweep_trials(
                     sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, params, scenario)
                     labels = {parameter: value, "object": obj, "n": n}
                     out.append(Trial(f"sweep-{parameter}", sc.as_dict(), labels))
+    return out
+
+
+# The ways a fault study fails a robot (kind, body), drawn uniformly per failed robot.
+FAULT_WAYS: tuple[tuple[str, str], ...] = (
+    ("kill", "removed"),
+    ("kill", "stays"),
+    ("freeze", "stays"),
+)
+
+
+def fault_draw(seed: int, n: int, k: int, after: float = 1.0) -> list[dict[str, Any]]:
+    """k of n robots failed `after` seconds into TRANSPORT: which, and how (`FAULT_WAYS`), from
+    the seed's `fault_choice` stream."""
+    rng = Streams(seed).rng("fault_choice", n, k)
+    robots = sorted(int(i) for i in rng.choice(n, size=k, replace=False))
+    ways = rng.integers(len(FAULT_WAYS), size=k)
+    return [
+        asdict(Fault(kind, robot, after, "transport", body))
+        for robot, (kind, body) in zip(robots, (FAULT_WAYS[int(w)] for w in ways), strict=True)
+    ]
+
+
+def faults_trials(
+    objects: Iterable[str] = ("torus", "L"),
+    extra: Iterable[int] = (1, 2, 3),
+    trials: int = 10,
+    seed: int = seed_base("tuning"),
+    duration: float = 600.0,
+    deviations: Iterable[str] = ("defaults",),
+    controller: dict[str, Any] | None = None,
+    scenario: dict[str, Any] | None = None,
+) -> list[Trial]:
+    """E5: Table II's setup (method alone) with n = n_min + `extra` robots, k = 1 … n − n_min of
+    them failed a second into TRANSPORT (`fault_draw`), `trials` seeds per (n, k); each deviation
+    in `deviations` runs the same seeds and faults."""
+    out = []
+    for name in deviations:
+        if name not in DEVIATIONS:
+            raise ValueError(f"unknown deviation {name!r}; known: {', '.join(DEVIATIONS)}")
+        dev_controller, dev_scenario = DEVIATIONS[name]
+        robots = {**dev_controller, **(controller or {})}
+        for obj in objects:
+            n_min, _ = team_sizes(obj, robots)
+            for n in (n_min + e for e in sorted(set(extra))):
+                for k in range(1, n - n_min + 1):
+                    for i in range(trials):
+                        s = seed + 1000 * n + 100 * k + i
+                        extra_keys = {
+                            **SUPERVISOR_ROWS["alone"],
+                            **dev_scenario,
+                            **(scenario or {}),
+                            "faults": fault_draw(s, n, k),
+                        }
+                        sc = e1_scenario(obj, n, s, duration, robots, extra_keys)
+                        labels = {"deviation": name, "object": obj, "n": n, "k": k}
+                        out.append(Trial("faults", sc.as_dict(), labels))
     return out

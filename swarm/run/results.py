@@ -11,6 +11,7 @@ from swarm.run.figures import load_trace, plot_object_paths, plot_robot_paths, p
 from swarm.run.tables import (
     ROW_ORDER,
     ablation_markdown,
+    faults_markdown,
     row_of,
     sweep_markdown,
     table2_markdown,
@@ -27,6 +28,9 @@ def write_outputs(
     written = []
     if experiment == "ablation":
         (folder / "table.md").write_text(ablation_markdown(rows))
+        written.append(folder / "table.md")
+    elif experiment == "faults":
+        (folder / "table.md").write_text(faults_markdown(rows))
         written.append(folder / "table.md")
     elif experiment == "table2":
         (folder / "table.md").write_text(table2_markdown(rows))

@@ -247,6 +247,52 @@ def ablation_markdown(rows: list[Row]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def faults_markdown(rows: list[Row]) -> str:
+    """E5: success when k of n robots fail during TRANSPORT, per object and deviation (all cells
+    together), then per (n, k); the deviations of a batch ran the same seeds and faults."""
+    lines = _header(
+        "object | deviation | n | k | trials | success | Wilson 95 % | Fisher p vs defaults "
+        f"| t success (s) | {CAGE_COLUMNS}"
+    )
+    order = list(dict.fromkeys(r["labels"]["deviation"] for r in rows))
+    if "defaults" in order:
+        order.remove("defaults")
+        order.insert(0, "defaults")
+
+    def line(obj: str, dev: str, ns: str, ks: str, group: list[Row], base: list[Row] | None) -> str:
+        k = sum(bool(r["success"]) for r in group)
+        fisher = "–"
+        if base is not None and dev != "defaults":
+            kb = sum(bool(r["success"]) for r in base)
+            fisher = f"{fisher_exact(k, len(group), kb, len(base)):.2g}"
+        return (
+            f"| {obj} | {dev} | {ns} | {ks} | {len(group)} | {_rate(group)} | {fisher} "
+            f"| {_median(group, 't_success')} | {_cage_cells(group)} |"
+        )
+
+    lab = lambda r, *keys: tuple(r["labels"][k] for k in keys)  # noqa: E731
+    whole = group_rows(rows, lambda r: lab(r, "object", "deviation"))
+    for (obj, dev), group in sorted(
+        whole.items(), key=lambda item: (object_order(item[0][0]), order.index(item[0][1]))
+    ):
+        ns = sorted({r["labels"]["n"] for r in group})
+        ks = sorted({r["labels"]["k"] for r in group})
+        base = whole.get((obj, "defaults"))
+        lines.append(line(obj, dev, f"{ns[0]}–{ns[-1]}", f"{ks[0]}–{ks[-1]}", group, base))
+    cells = group_rows(rows, lambda r: lab(r, "object", "n", "k", "deviation"))
+    for (obj, n, k, dev), group in sorted(
+        cells.items(),
+        key=lambda item: (
+            object_order(item[0][0]),
+            item[0][1],
+            item[0][2],
+            order.index(item[0][3]),
+        ),
+    ):
+        lines.append(line(obj, dev, str(n), str(k), group, cells.get((obj, n, k, "defaults"))))
+    return "\n".join(lines) + "\n"
+
+
 def sweep_markdown(rows: list[Row], parameter: str) -> str:
     """E3: success per parameter value, object and team size."""
     lines = _header(
@@ -428,6 +474,7 @@ DOC_TABLES: dict[str, Callable[[Path], str]] = {
     "table2-sizes": _from_file(table2_sizes_markdown),
     "table3": _from_file(table3_markdown),
     "ablation": _from_file(ablation_markdown),
+    "faults": _from_file(faults_markdown),
     "sweeps": _sweeps,  # PATH: a folder holding sweep-*/results.jsonl
     "summary": _summary,  # PATH: a headline's folder of batch folders
 }

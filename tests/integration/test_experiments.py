@@ -78,6 +78,7 @@ def test_the_seed_blocks_are_disjoint_in_every_experiment():
             | _seeds(ex.table3_trials(seed=base))
             | _seeds(ex.ablation_trials(seed=base, deviations=["defaults"]))
             | _seeds(ex.sweep_trials("length_unit", [0.4], seed=base))
+            | _seeds(ex.faults_trials(seed=base, extra=(1, 2, 3, 13)))
             # the largest team and trial index a batch can ask for
             | _seeds(ex.table2_trials(["torus"], [100], {("torus", "large"): 999}, seed=base))
         )
@@ -129,6 +130,41 @@ def test_ablation_runs_each_deviation_on_the_same_seeds_and_changes_only_it():
             assert t.scenario["controller"] == controller
             changed = {k for k in t.scenario if t.scenario[k] != b.scenario[k]}
             assert changed <= {"controller", *scenario}, (dev, changed)
+
+
+def test_the_faults_study_fails_k_of_n_robots_the_same_way_for_every_deviation():
+    """E5: n = n_min + 1 … n_min + 3, k = 1 … n − n_min distinct robots failed a second into
+    TRANSPORT, drawn from the seed's own stream: the same seed the same draw, each deviation the
+    same seeds and faults."""
+    devs = ("defaults", "spacing_neighbours=ring")
+    trials = ex.faults_trials(trials=3, deviations=devs)
+    cells = {(t.labels["object"], t.labels["n"], t.labels["k"]) for t in trials}
+    assert cells == {
+        (obj, n_min + e, k)
+        for obj, n_min in (("torus", 5), ("L", 7))
+        for e in (1, 2, 3)
+        for k in range(1, e + 1)
+    }
+    assert len(trials) == 2 * len(cells) * 3
+    ways = set()
+    for t in trials:
+        faults = t.scenario["faults"]
+        robots = [f["robot"] for f in faults]
+        assert len(faults) == t.labels["k"] and len(set(robots)) == len(robots)
+        assert all(0 <= r < t.labels["n"] for r in robots)
+        assert all(f["phase"] == "transport" for f in faults)
+        ways |= {(f["kind"], f["body"]) for f in faults}
+    assert ways == set(ex.FAULT_WAYS)
+    by_dev = [[t for t in trials if t.labels["deviation"] == d] for d in devs]
+    for a, b in zip(*by_dev, strict=True):
+        assert (a.scenario["seed"], a.scenario["faults"]) == (
+            b.scenario["seed"],
+            b.scenario["faults"],
+        )
+        assert b.scenario["controller"] == {"spacing_neighbours": "ring"}
+    assert ex.fault_draw(6101, 6, 1) == ex.fault_draw(6101, 6, 1) != ex.fault_draw(6102, 6, 1)
+    with pytest.raises(ValueError, match="unknown deviation"):
+        ex.faults_trials(deviations=["nonsense"])
 
 
 def test_a_changed_parameter_is_a_different_trial():

@@ -14,7 +14,7 @@ import pytest
 
 from swarm import control as b
 from swarm.control.cage import Cage
-from swarm.control.controller import CagingController, NeighbourStates
+from swarm.control.controller import CagingController, NeighbourStates, ring_gaps
 from swarm.control.modes import Mode
 from swarm.control.params import ControllerParams
 from swarm.scenario.shapes import torus
@@ -162,6 +162,35 @@ def test_even_spacing_moves_a_robot_to_the_middle_of_its_adjacent_agents():
     assert d1.u - d0.u == pytest.approx([0.0, 0.5 * 0.88 * 0.4 / 2], abs=1e-12)
     even = {"ahead": 0.7, "behind": -0.7}
     assert _ring_step(even, spaced).u == pytest.approx(_ring_step(even, paper).u, abs=1e-12)
+
+
+def test_ring_spacing_spreads_across_a_gap_the_quorum_cannot_span():
+    """The neighbour ahead 2.5 rad off (a chord of 1.67 m on the L's circle, far beyond D_min):
+    not a quorum member, so the quorum's spacing has no i+ and adds nothing; the ring's spacing
+    measures Δ+ to it anyway and moves the robot towards the hole by k_s r_cage (2.5 − 0.5)/2.
+    With the gap closed (both sides quorum members) the two rules agree."""
+    angles = {"ahead": 2.5, "behind": -0.5}
+    paper = replace_guard(ControllerParams(spacing_gain=0.0))
+    quorum = replace_guard(ControllerParams())
+    ring = replace_guard(ControllerParams(spacing_neighbours="ring"))
+    d0, dq, dr = (_ring_step(angles, p) for p in (paper, quorum, ring))
+    assert dq.i_plus is None
+    assert dq.u == pytest.approx(d0.u, abs=1e-12)
+    assert dr.u - d0.u == pytest.approx([0.0, 0.5 * 0.88 * 2.0 / 2], abs=1e-12)
+    near = {"ahead": 0.9, "behind": -0.5}
+    assert _ring_step(near, ring).u == pytest.approx(_ring_step(near, quorum).u, abs=1e-12)
+    # A caging neighbour 1.5 m out from the circle, or one in APPROACH, is not on the ring.
+    others = NeighbourStates(
+        positions=np.array([[0.88 * math.cos(2.5), 0.88 * math.sin(2.5)], [2.38, 0.2], [0.8, 0.1]]),
+        modes=np.array([int(Mode.TRANSPORT), int(Mode.TRANSPORT), int(Mode.APPROACH)]),
+        quorum=np.zeros(3, dtype=np.int64),
+    )
+    q = np.array([0.88, 0.0])
+    dist2 = ((others.positions - q) ** 2).sum(axis=1)
+    plus, minus = ring_gaps(q, np.zeros(2), 0.88, others, dist2, ring)
+    assert (plus, minus) == pytest.approx((2.5, 2 * math.pi - 2.5))
+    with pytest.raises(ValueError, match="spacing_neighbours must be one of"):
+        ControllerParams(spacing_neighbours="all")
 
 
 def test_a_reference_at_rest_at_the_goal_orbits_with_the_hold_gain():
