@@ -14,21 +14,39 @@ The order of one tick k, as in the world server's lockstep loop (swarm/sim/serve
 Between 2 and 3 the scenario's faults that are due are applied (swarm/scenario/faults.py): a
 killed or frozen robot steps no more, publishes nothing and its motors stop (the watchdog); a
 kill also takes its liveliness token away, so every other robot forgets it at once.
+
+With a link model (the scenario's `link`, swarm/protocol/link.py) every task, frame, state and
+command goes through it: what it loses never arrives, and what it delays arrives at the first
+tick at or after its arrival time, before the robots step (a command: before the world steps). A
+robot steps on the newest frame that has reached it, and on none in a tick where none did (its
+motors keep the last command that reached them). With `link = "off"`, nothing of this runs.
 """
 
 from __future__ import annotations
 
+import heapq
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
+import msgspec
+
 from swarm.control.modes import Mode
 from swarm.protocol import bus
-from swarm.protocol.messages import MotorCommand, MotorLimits, RobotState, Task, encode
-from swarm.robot.core import AgentCore
+from swarm.protocol.link import Links
+from swarm.protocol.messages import (
+    MotorCommand,
+    MotorLimits,
+    RobotState,
+    SensorFrame,
+    Task,
+    encode,
+)
+from swarm.robot.core import STALE_PERIODS, AgentCore
 from swarm.scenario.config import Scenario
 from swarm.scenario.faults import FaultSchedule
+from swarm.scenario.streams import Streams
 from swarm.sim.floor import build_world, sensor_frames
 from swarm.supervisor.core import SupervisorCore
 from swarm.supervisor.setup import supervisor_setup
@@ -67,10 +85,29 @@ def run_inprocess(
     robots = {key: AgentCore(key, params) for key in names}
 
     wire = bus.Keys("run")
+    link = sc.link_config()
+    # Any `link` but "off" runs the model, even one that impairs nothing (the tests' zero model).
+    links = None if sc.link == "off" else Links(link, Streams(sc.seed).rng, STALE_PERIODS * sc.dt)
+    # Messages in flight: (arrival, order sent, kind, receiver, sender, message).
+    pending: list[tuple[float, int, str, str, str, Any]] = []
+
+    def send(kind: str, sender: str, receiver: str, message: Any) -> bool:
+        """Through the link model: True if `message` arrives now; False if it is lost or on
+        its way (then in `pending`)."""
+        assert links is not None
+        size = len(encode(message)) if link.spec(kind).bandwidth_kbps else 0
+        at = links.send(kind, sender, receiver, world.time, size)
+        if at is None:
+            return False
+        if at <= world.time:
+            return True
+        heapq.heappush(pending, (at, links.counts[kind].sent, kind, receiver, sender, message))
+        return False
 
     def announce(task: Task) -> None:  # the broadcast reaches every robot by a direct call
-        for core in robots.values():
-            core.accept_task(task)
+        for key, core in robots.items():
+            if links is None or send("task", "supervisor", key, task):
+                core.accept_task(task)
         if tap is not None:
             tap(wire.task, world.time, encode(task))
 
@@ -81,7 +118,7 @@ def run_inprocess(
     limits = MotorLimits(v_max=world.config.robot.v_max, w_max=world.config.robot.w_max)
     task_seq = sup.task.seq
     last_scan = -1e9
-    states: dict[str, RobotState] = {}
+    states: dict[str, RobotState] = {}  # the running robots' last states (the judge's view)
     faults = FaultSchedule(sc.faults)
     stopped: set[str] = set()  # robots whose agent was killed or frozen
     transport_began: float | None = None  # when every running robot was first in TRANSPORT
@@ -114,26 +151,67 @@ def run_inprocess(
                 world.remove_robot(key)
                 frames.pop(key, None)
             faults.record(fault, key, world.time)
-        states = {}
+            states.pop(key, None)
+        commands: list[tuple[str, float, float]] = []  # reached the world this tick
+        stepped: list[str] = []  # robots that stepped this tick (a frame reached them)
+        if links is not None:
+            frames = _through_links(frames, send)
+            while pending and pending[0][0] <= world.time:
+                _, _, kind, receiver, sender, message = heapq.heappop(pending)
+                if kind == "state":
+                    robots[receiver].hear(sender, message, world.time)
+                elif kind == "task":
+                    robots[receiver].accept_task(message)
+                elif kind == "sensors":
+                    if receiver not in frames or frames[receiver].tick < message.tick:
+                        frames[receiver] = message
+                elif kind == "command":
+                    commands.append((sender, *message))
+        if links is None:
+            states = {}  # every running robot steps every tick
         for key, frame in frames.items():
             if key in stopped:
                 world.set_command(key, 0.0, 0.0)
                 continue
+            if key not in world.robots:
+                continue  # a frame in flight to a robot since taken off the floor
             core = robots[key]
             state, command = core.step(frame, *core.task_for(frame.task_seq))
+            stepped.append(key)
             v, w = limits.saturate(*command) if command else (0.0, 0.0)
-            world.set_command(key, v, w)
+            if links is None or send("command", key, "world", (v, w)):
+                commands.append((key, v, w))
             states[key] = state
             if tap is not None:
                 tap(wire.state(key), frame.stamp, encode(state))
                 tap(wire.cmd(key), frame.stamp, encode(MotorCommand(0, frame.tick, v, w)))
-        for key, state in states.items():
+        for key, v, w in commands:
+            if key in world.robots and key not in stopped:
+                world.set_command(key, v, w)
+        for key in stepped:
+            state = states[key]
             for other, core in robots.items():
-                if other != key:
+                if other != key and (links is None or send("state", key, other, state)):
                     core.hear(key, state, world.time)
         world.step()
     results = {**sup.results(), "runner": "inprocess", "wall_time": time.monotonic() - wall0}
     results["ticks"] = world.tick
     results["faults"] = faults.applied
     results["laser"] = scans and sc.laser
+    if links is not None:  # the link model and its counts (absent: the link was off)
+        results["link"] = links.report()
     return results, sup.trace
+
+
+def _through_links(
+    frames: dict[str, SensorFrame], send: Callable[[str, str, str, Any], bool]
+) -> dict[str, SensorFrame]:
+    """This tick's frames that reach their robots at once; the others are lost or in flight.
+    Each is marked realtime: a delayed frame is older than the neighbours' states that are in,
+    which the lockstep rule of `AgentCore.neighbours` would set aside."""
+    out = {}
+    for key, frame in frames.items():
+        frame = msgspec.structs.replace(frame, lockstep=False)
+        if send("sensors", "world", key, frame):
+            out[key] = frame
+    return out

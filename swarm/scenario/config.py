@@ -20,6 +20,7 @@ import msgspec
 
 from swarm.control.cage import Cage
 from swarm.control.params import ControllerParams
+from swarm.protocol.link import LinkConfig, parse_link
 from swarm.scenario.faults import Fault, parse_faults
 from swarm.scenario.shapes import NAMED, ObjectShape, polygon
 
@@ -95,6 +96,9 @@ class Scenario:
     escape_test: str = "moved"  # one of ESCAPE_TESTS
     # Robots' agents killed or frozen during the run (swarm/scenario/faults.py).
     faults: tuple[Fault, ...] = ()
+    # The link model (swarm/protocol/link.py): a preset's name ("off", "wifi-lab", "wifi-busy",
+    # "wifi-bad") or a table with a `preset` and overrides (`state = {delay_ms = 50}`).
+    link: str | dict[str, Any] = "off"
     controller: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -123,6 +127,7 @@ class Scenario:
                 f"got {self.global_closure_hysteresis}"
             )
         object.__setattr__(self, "faults", parse_faults(self.faults, self.robots))
+        parse_link(self.link)
         if self.escape_test not in ESCAPE_TESTS:
             raise ValueError(
                 f"scenario: escape_test must be one of {', '.join(ESCAPE_TESTS)}, "
@@ -149,6 +154,10 @@ class Scenario:
         if what not in cache:
             cache[what] = make()
         return cache[what]
+
+    def link_config(self) -> LinkConfig:
+        """The link model this scenario asks for (`link`)."""
+        return parse_link(self.link)
 
     def shape(self) -> ObjectShape:
         """The object (a named shape, or an object file read once)."""

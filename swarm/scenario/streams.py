@@ -19,6 +19,7 @@ PURPOSES: tuple[str, ...] = (
     "object_tracker",  # the tracker's single object pose per frame (the ROS 2 face)
     "supervisor_tracker",  # the tracker's view of the floor that the supervisor acts on
     "fault_choice",  # which robots a fault study fails, and how (swarm/run/experiments.py)
+    "link",  # the link model's draws per channel and radio (swarm/protocol/link.py)
 )
 
 StreamKey = int | str

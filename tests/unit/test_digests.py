@@ -51,9 +51,11 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
 
 
 def run_digest(scenario: dict) -> str:
-    """sha256 (16 hex digits) of the run's trace and its report without the wall time."""
+    """sha256 (16 hex digits) of the run's trace and its report without the wall time (and
+    without the link model's counts, which a run with the link off does not have)."""
     results, trace = run_inprocess(Scenario(**scenario), trace=True, scans=False)
     results.pop("wall_time", None)
+    results.pop("link", None)
     blob = json.dumps([trace, results], sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 
@@ -62,6 +64,21 @@ def run_digest(scenario: dict) -> str:
 def test_trajectory_digest(name):
     scenario, digest = SCENARIOS[name]
     assert run_digest(scenario) == digest, f"{name}: the trajectory changed"
+
+
+# A link model that impairs nothing, run through the model's path (any `link` but "off" is).
+ZERO_LINK = {"preset": "off", "state": {"delay_ms": 0.0}, "outage_every_s": 0.0}
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_a_link_model_with_no_delay_and_no_loss_changes_no_trajectory(name):
+    scenario, digest = SCENARIOS[name]
+    assert run_digest({**scenario, "link": ZERO_LINK}) == digest, f"{name}: the link changed it"
+    results, _ = run_inprocess(Scenario(**scenario, link=ZERO_LINK), scans=False, max_ticks=40)
+    counts = results["link"]["counts"]
+    assert set(counts) == {"state", "sensors", "task", "command"}
+    for kind, c in counts.items():
+        assert c["sent"] > 0 and c["delivered"] == c["sent"] and c["late"] == 0, kind
 
 
 def test_recording_an_in_process_run_leaves_its_trajectory_as_it_was(tmp_path):
