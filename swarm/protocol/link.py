@@ -101,21 +101,17 @@ class LinkConfig(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             )
 
 
-def _wireless(spec: LinkSpec) -> dict[str, LinkSpec]:
-    """The kinds a robot's Wi-Fi carries (not its motor commands, which stay on board)."""
-    return {"state": spec, "sensors": spec, "task": spec}
+def _wireless(spec: LinkSpec, name: str, every: float = 0.0, length: float = 0.0) -> LinkConfig:
+    """A preset: `spec` on the kinds a robot's Wi-Fi carries (not its motor commands, which stay
+    on board)."""
+    return LinkConfig(spec, spec, spec, outage_every_s=every, outage_s=length, preset=name)
 
 
 PRESETS: dict[str, LinkConfig] = {
     "off": LinkConfig(),
-    "wifi-lab": LinkConfig(**_wireless(LinkSpec(20.0, 10.0, 0.005)), preset="wifi-lab"),
-    "wifi-busy": LinkConfig(**_wireless(LinkSpec(100.0, 30.0, 0.10)), preset="wifi-busy"),
-    "wifi-bad": LinkConfig(
-        **_wireless(LinkSpec(200.0, 50.0, 0.30)),
-        outage_every_s=30.0,
-        outage_s=2.0,
-        preset="wifi-bad",
-    ),
+    "wifi-lab": _wireless(LinkSpec(20.0, 10.0, 0.005), "wifi-lab"),
+    "wifi-busy": _wireless(LinkSpec(100.0, 30.0, 0.10), "wifi-busy"),
+    "wifi-bad": _wireless(LinkSpec(200.0, 50.0, 0.30), "wifi-bad", every=30.0, length=2.0),
 }
 
 

@@ -166,7 +166,7 @@ def run_inprocess(
                     if receiver not in frames or frames[receiver].tick < message.tick:
                         frames[receiver] = message
                 elif kind == "command":
-                    commands.append((sender, *message))
+                    commands.append((sender, message[0], message[1]))
         if links is None:
             states = {}  # every running robot steps every tick
         for key, frame in frames.items():
