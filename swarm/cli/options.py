@@ -29,6 +29,7 @@ def scenario_from(args: argparse.Namespace) -> Scenario:
         if getattr(args, "goal", None)
         else None,
         "duration": getattr(args, "duration", None),
+        "link": getattr(args, "link", None),
     }
     if getattr(args, "scenario", None):
         return load_scenario(Path(args.scenario), **overrides)
@@ -54,6 +55,11 @@ def common_options(
         p.add_argument("--trajectory", choices=["waypoint", "linear", "sinusoidal", "polyline"])
         p.add_argument("--goal", help="X,Y of the waypoint")
         p.add_argument("--duration", type=float, help="simulated seconds before failure")
+        p.add_argument(
+            "--link",
+            help="the link model's preset: off, wifi-lab, wifi-busy, wifi-bad (a scenario "
+            "file's [link] table sets each field; swarm/protocol/link.py)",
+        )
 
 
 def scarab_config(path: str | None) -> ScarabConfig:

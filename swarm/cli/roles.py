@@ -100,8 +100,11 @@ def _tracker(args: argparse.Namespace) -> int:
 
 
 def _agent(args: argparse.Namespace) -> int:
+    from swarm.protocol.link import Links
     from swarm.robot.agent import Agent
+    from swarm.robot.core import STALE_PERIODS
     from swarm.scenario.config import Scenario
+    from swarm.scenario.streams import Streams
 
     key = args.key or uuid.uuid4().hex[:10]
     configure("agent", key, args.log_level)
@@ -116,7 +119,12 @@ def _agent(args: argparse.Namespace) -> int:
             from swarm.hal.scarab import ScarabHAL
 
             hal = ScarabHAL(session, bus.Keys(args.run), key, scarab_config(args.hal_config))
-        agent = Agent(session, bus.Keys(args.run), hal, params, state_cells=sc.state_cells)
+        links = None
+        if sc.link != "off":
+            links = Links(sc.link_config(), Streams(sc.seed).rng, STALE_PERIODS * sc.dt)
+        agent = Agent(
+            session, bus.Keys(args.run), hal, params, state_cells=sc.state_cells, links=links
+        )
         try:
             agent.run(stop)
         finally:
@@ -125,6 +133,8 @@ def _agent(args: argparse.Namespace) -> int:
 
 
 def _supervisor(args: argparse.Namespace) -> int:
+    from swarm.protocol.link import link_report
+    from swarm.robot.core import STALE_PERIODS
     from swarm.supervisor.node import Supervisor
     from swarm.supervisor.report import write_report, write_trace
     from swarm.supervisor.setup import supervisor_setup
@@ -142,7 +152,12 @@ def _supervisor(args: argparse.Namespace) -> int:
 
         def report() -> None:
             if args.report:
-                write_report(Path(args.report), sc, sup.results())
+                results = sup.results()
+                if sc.link != "off":  # what the robots' ends of the link model counted
+                    results["link"] = link_report(
+                        sc.link_config(), STALE_PERIODS * sc.dt, sup.robots_link()
+                    )
+                write_report(Path(args.report), sc, results)
             if args.trace and sup.core.trace is not None:
                 write_trace(Path(args.trace), sup.core.trace)
 

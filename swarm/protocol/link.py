@@ -21,13 +21,19 @@ Motor commands travel inside a real robot (agent to motor board), so the presets
 
 from __future__ import annotations
 
+import heapq
+import logging
 import math
+import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import msgspec
 import numpy as np
+
+log = logging.getLogger("swarm.link")
 
 # A run's named random streams (`swarm.scenario.streams.Streams.rng`): purpose, then key parts.
 StreamFactory = Callable[..., np.random.Generator]
@@ -240,8 +246,70 @@ class Links:
 
     def report(self) -> dict[str, Any]:
         """The model and, per kind, what was sent, delivered, lost (by cause) and late."""
+        return link_report(self.config, self.late_after, [self.totals()])
+
+    def totals(self) -> dict[str, int]:
+        """The counts as flat totals, "<kind> <count>" (what a robot's state carries)."""
         return {
-            "model": msgspec.to_builtins(self.config),
-            "late_after_s": self.late_after,
-            "counts": {k: c.as_dict() for k, c in self.counts.items() if c.sent},
+            f"{kind} {name}": value
+            for kind, c in self.counts.items()
+            if c.sent
+            for name, value in c.as_dict().items()
         }
+
+
+def link_report(
+    config: LinkConfig, late_after: float, totals: list[dict[str, int]]
+) -> dict[str, Any]:
+    """The run report's `link`: the model and the counts per kind, added up over `totals`
+    (`Links.totals` of every process that ran the model)."""
+    counts: dict[str, dict[str, int]] = {}
+    for flat in totals:
+        for key, value in flat.items():
+            kind, _, name = key.partition(" ")
+            per_kind = counts.setdefault(kind, KindCounts().as_dict())
+            per_kind[name] = per_kind.get(name, 0) + value
+    return {
+        "model": msgspec.to_builtins(config),
+        "late_after_s": late_after,
+        "counts": {k: counts[k] for k in LINK_KINDS if k in counts},
+    }
+
+
+class DelayLine:
+    """Runs each callable it is given at its due time (`time.monotonic()`), in due order, on its
+    own thread: the link model's delays in a live process."""
+
+    def __init__(self, name: str) -> None:
+        self._heap: list[tuple[float, int, Callable[[], None]]] = []
+        self._cond = threading.Condition()
+        self._order = 0
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def put(self, at: float, call: Callable[[], None]) -> None:
+        with self._cond:
+            self._order += 1
+            heapq.heappush(self._heap, (at, self._order, call))
+            self._cond.notify()
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+        self._thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._closed and (not self._heap or self._heap[0][0] > time.monotonic()):
+                    wait = self._heap[0][0] - time.monotonic() if self._heap else None
+                    self._cond.wait(wait)
+                if self._closed:
+                    return
+                _, _, call = heapq.heappop(self._heap)
+            try:
+                call()
+            except Exception:
+                log.exception("a delayed message's delivery failed")

@@ -143,6 +143,8 @@ class RobotState(Message, frozen=True):
     regressions: dict[Literal["global_closure", "no_adjacent", "quorum"], Count] = {}
     # The robot's process: the messages it dropped so far, by "<type> <reason>" (totals).
     rejected: dict[str, Count] = {}
+    # The link model at this robot's end (swarm/protocol/link.py), by "<kind> <count>" (totals).
+    link: dict[str, Count] = {}
 
 
 # --- Supervisor --------------------------------------------------------------------------------

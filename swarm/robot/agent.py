@@ -10,9 +10,12 @@ and a HAL, and the in-process runner (`swarm/run/inprocess.py`) feeds the very s
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
+from functools import partial
 
 import msgspec
 import numpy as np
@@ -21,6 +24,7 @@ import zenoh
 from swarm.control.params import ControllerParams
 from swarm.hal.base import RobotHAL
 from swarm.protocol import bus
+from swarm.protocol.link import DelayLine, Links
 from swarm.protocol.messages import RobotState, SensorFrame, Task, encode
 from swarm.robot.core import AgentCore
 
@@ -56,7 +60,12 @@ class StepCost:
 
 
 class Agent:
-    """The agent process: `AgentCore` fed from the bus and the HAL."""
+    """The agent process: `AgentCore` fed from the bus and the HAL.
+
+    With a link model (`links`, swarm/protocol/link.py) what reaches this robot goes through it
+    at its receiving end — neighbours' states, tasks, the HAL's frames — and so do its motor
+    commands: lost, or handed on after their delay by a `DelayLine`.
+    """
 
     def __init__(
         self,
@@ -65,8 +74,15 @@ class Agent:
         hal: RobotHAL,
         params: ControllerParams | None = None,
         state_cells: float = 0.0,
+        links: Links | None = None,
     ) -> None:
         self.session, self.keys, self.hal = session, keys, hal
+        self.links = links
+        self._link_lock = threading.Lock()
+        self._hal_lock = threading.Lock()
+        self._t0 = time.monotonic()  # the link model's clock starts with the process
+        self._delay = DelayLine(f"link-{hal.key}") if links is not None else None
+        self._arrived: queue.Queue[SensorFrame] = queue.Queue()  # frames through the link
         # Neighbour discovery by cells (Scenario.state_cells): subscribe to the 3 x 3 cells around
         # one's own. A cell is wider than the sensing radius and the lockstep barrier's radius by
         # more than a robot moves in a period (CELL_MARGIN), so a robot that matters is heard
@@ -110,12 +126,32 @@ class Agent:
         state = self.state_inbox.decode(key_expr, bus.payload_of(sample))
         if state is None:
             return
-        with self._cond:
-            why = self.core.hear(robot, state, time.monotonic(), bus.source_of(sample))
-            if why is not None:
-                self.state_inbox.reject_stale(key_expr, why)
-                return
-            self._cond.notify_all()
+        source = bus.source_of(sample)
+
+        def hear() -> None:
+            with self._cond:
+                why = self.core.hear(robot, state, time.monotonic(), source)
+                if why is not None:
+                    self.state_inbox.reject_stale(key_expr, why)
+                    return
+                self._cond.notify_all()
+
+        self._through("state", robot, self.key, hear)
+
+    def _through(self, kind: str, sender: str, receiver: str, deliver: Callable[[], None]) -> None:
+        """`deliver` now, later or never, as the link model says (now without one)."""
+        if self.links is None or self._delay is None:
+            deliver()
+            return
+        now = time.monotonic() - self._t0
+        with self._link_lock:
+            at = self.links.send(kind, sender, receiver, now)
+        if at is None:
+            return
+        if at <= now:
+            deliver()
+        else:
+            self._delay.put(at + self._t0, deliver)
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.DELETE:
@@ -123,7 +159,14 @@ class Agent:
                 self.core.forget(bus.Keys.robot_of(str(sample.key_expr)))
 
     def _on_task(self, sample: zenoh.Sample) -> None:
-        self._accept_task(str(sample.key_expr), bus.payload_of(sample), bus.source_of(sample))
+        key_expr, payload, source = (
+            str(sample.key_expr),
+            bus.payload_of(sample),
+            bus.source_of(sample),
+        )
+        self._through(
+            "task", "supervisor", self.key, lambda: self._accept_task(key_expr, payload, source)
+        )
 
     def _accept_task(self, key_expr: str, payload: bytes, source: str | None = None) -> None:
         task = self.task_inbox.decode(key_expr, payload)
@@ -158,8 +201,10 @@ class Agent:
 
     def run(self, stop: threading.Event) -> None:
         idle_warned = False
+        if self.links is not None:
+            threading.Thread(target=self._pump_frames, args=(stop,), daemon=True).start()
         while not stop.is_set():
-            frame = self.hal.wait_frame(timeout=1.0)
+            frame = self._next_frame(timeout=1.0)
             if frame is None:
                 if not idle_warned:
                     log.warning("no sensor frame for 1 s (world server gone?); motors stopped")
@@ -171,6 +216,27 @@ class Agent:
             except Exception:
                 log.exception("control step failed at tick %d; motors stopped", frame.tick)
                 self.hal.stop()
+
+    def _pump_frames(self, stop: threading.Event) -> None:
+        """The HAL's frames through the link model into `_arrived`."""
+        while not stop.is_set():
+            frame = self.hal.wait_frame(timeout=0.2)
+            if frame is not None:
+                self._through("sensors", "world", self.key, partial(self._arrived.put, frame))
+
+    def _next_frame(self, timeout: float) -> SensorFrame | None:
+        """The newest frame that has reached this robot (with a link model, through it)."""
+        if self.links is None:
+            return self.hal.wait_frame(timeout)
+        try:
+            frame = self._arrived.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        while True:  # only the newest frame matters (realtime)
+            try:
+                frame = self._arrived.get_nowait()
+            except queue.Empty:
+                return frame
 
     def rejected(self) -> dict[str, int]:
         """What this robot's process dropped so far: its inboxes' and its HAL's counts."""
@@ -189,17 +255,25 @@ class Agent:
         dropped = self.rejected()
         if dropped:  # the report counts every process's drops (the supervisor adds them up)
             state = msgspec.structs.replace(state, rejected=dropped)
+        if self.links is not None:
+            with self._link_lock:
+                state = msgspec.structs.replace(state, link=self.links.totals())
         t1 = time.thread_time()
         if self.state_cells:
             self._publish_by_cell(state, frame.lockstep)
         else:
             pub = self._publisher(frame.lockstep)
             pub.put(encode(state), source_info=bus.named(pub, state.seq))
-        if command is None:
-            self.hal.stop()
-        else:
-            self.hal.set_velocity(*command)
+        self._through("command", self.key, "world", lambda: self._command(command))
         self.cost.add(t1 - t0, time.thread_time() - t1)
+
+    def _command(self, command: tuple[float, float] | None) -> None:
+        """To the motors (a delayed command comes from the delay line's thread)."""
+        with self._hal_lock:
+            if command is None:
+                self.hal.stop()
+            else:
+                self.hal.set_velocity(*command)
 
     def _publish_by_cell(self, state: RobotState, lockstep: bool) -> None:
         self._steps += 1
@@ -264,6 +338,9 @@ class Agent:
 
     def close(self) -> None:
         log.info("%s", self.cost.summary())
+        if self.links is not None and self._delay is not None:
+            self._delay.close()
+            log.info("link model at this end: %s", self.links.totals())
         self.hal.close()
         extra = [e for e in (self._state_pub, self._all_states) if e is not None]
         bus.undeclare_all(*self._entities, *extra, *self._cell_subs)

@@ -211,12 +211,19 @@ class Supervisor:
     def robots_rejected(self) -> dict[str, int]:
         """Every robot process's drops, added up from their newest states (counts are totals)."""
         total: Counter[str] = Counter()
+        for state in self._newest_states():
+            total.update(state.rejected)
+        return dict(total)
+
+    def robots_link(self) -> list[dict[str, int]]:
+        """Every robot's link model counts at its end, from their newest states (totals)."""
+        return [state.link for state in self._newest_states() if state.link]
+
+    def _newest_states(self) -> list[RobotState]:
         with self._lock:
             newest = {k: h[-1] for k, h in self._history.items() if h}
             newest.update(self.states)
-            for state in newest.values():
-                total.update(state.rejected)
-        return dict(total)
+            return list(newest.values())
 
     # --- loop --------------------------------------------------------------------------------
 

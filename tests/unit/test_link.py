@@ -1,6 +1,7 @@
 """The link model (swarm/protocol/link.py): its counts match its parameters, it is seeded, FIFO,
 and refuses what is out of range with the key and the range."""
 
+import itertools
 import math
 
 import pytest
@@ -61,7 +62,7 @@ def test_outages_take_their_share_of_the_time():
     # Outages come in bursts: losses are runs of about outage_s / DT messages.
     links2 = Links(config, Streams(5).rng, 0.15)
     lost = [links2.send("state", "r001", "world", i * DT) is None for i in range(sent)]
-    runs = sum(1 for a, b in zip(lost, lost[1:], strict=False) if b and not a)
+    runs = sum(1 for a, b in itertools.pairwise(lost) if b and not a)
     assert to_world / runs > 10  # mean run length in messages, far above 1 for independent loss
     both = Links(config, Streams(5).rng, 0.15)
     pair = sum(both.send("state", "r001", "r002", i * DT) is None for i in range(sent)) / sent
@@ -84,7 +85,7 @@ def test_same_seed_same_fates_and_channels_do_not_share_draws():
 def test_a_channel_is_fifo():
     links = Links(parse_link({"state": {"delay_ms": 50, "jitter_ms": 50}}), Streams(1).rng, 0.15)
     arrivals = [links.send("state", "r001", "r002", i * 0.01) for i in range(5000)]
-    assert all(b >= a for a, b in zip(arrivals, arrivals[1:], strict=False))
+    assert all(b >= a for a, b in itertools.pairwise(arrivals))
 
 
 def test_a_bandwidth_cap_queues_then_drops():

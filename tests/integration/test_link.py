@@ -1,0 +1,79 @@
+"""The link model in the runners: the in-process runner replays it by the seed and counts what it
+did per kind; realtime `swarm up` runs it at every robot's receiving end and its report adds up
+the robots' counts; lockstep processes refuse it."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from swarm.run.inprocess import run_inprocess
+from swarm.run.processes import free_port
+from swarm.scenario.config import Scenario
+
+LOSSY = {"state": {"loss": 0.2, "delay_ms": 60.0, "jitter_ms": 20.0}, "sensors": {"loss": 0.05}}
+
+
+def within_binomial(k: int, n: int, p: float, sigmas: float = 4.5) -> bool:
+    return abs(k - n * p) <= sigmas * math.sqrt(n * p * (1 - p)) + 1
+
+
+def test_the_in_process_runner_replays_the_link_and_counts_it():
+    sc = Scenario(object="torus", robots=6, seed=21, duration=40.0, link=LOSSY)
+    first, _ = run_inprocess(sc, scans=False)
+    again, _ = run_inprocess(sc, scans=False)
+    first.pop("wall_time")
+    again.pop("wall_time")
+    assert first == again  # the same seed, the same fates
+    counts = first["link"]["counts"]
+    state, sensors = counts["state"], counts["sensors"]
+    assert state["sent"] == state["delivered"] + state["lost"]
+    assert within_binomial(state["lost"], state["sent"], 0.2)
+    assert within_binomial(sensors["lost"], sensors["sent"], 0.05)
+    assert state["late"] == 0  # 60 ± 20 ms is within the staleness limit of 150 ms
+    assert counts["task"]["lost"] == counts["command"]["lost"] == 0
+    assert first["link"]["model"]["state"]["loss"] == 0.2
+    # Robots step only on frames that reached them: about 5 % fewer steps than ticks.
+    assert sensors["sent"] == 6 * first["ticks"]
+    other, _ = run_inprocess(Scenario(**{**sc.as_dict(), "seed": 22}), scans=False)
+    assert other["link"]["counts"] != counts
+
+
+@pytest.mark.timeout(200)
+def test_swarm_up_runs_the_link_at_every_robots_end_and_reports_it(tmp_path):
+    from tests.support.swarm_run import toml
+
+    port = free_port()
+    run = "link" + str(port)
+    scenario = tmp_path / "link.toml"
+    scenario.write_text(
+        toml({"object": "torus", "robots": 5, "trajectory": "linear", "seed": 5})
+        + '\n[link]\npreset = "wifi-lab"\nstate = { loss = 0.1 }\n'
+    )
+    argv = [sys.executable, "-m", "swarm", "up", "--scenario", str(scenario), "--run", run]
+    argv += ["--clock", "realtime", "--duration", "20", "--no-dashboard", "--no-record"]
+    argv += ["--port", str(port), "--runs-dir", str(tmp_path)]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=180)
+    out = done.stdout + done.stderr
+    report = json.loads((tmp_path / run / "report.json").read_text())
+    link = report["link"]
+    assert link["model"]["preset"] == "wifi-lab" and link["model"]["state"]["loss"] == 0.1, out
+    state = link["counts"]["state"]
+    assert state["sent"] > 1000, out  # five robots hearing four others at 20 Hz
+    assert within_binomial(state["lost"], state["sent"], 0.1), state
+    assert within_binomial(
+        link["counts"]["sensors"]["lost"], link["counts"]["sensors"]["sent"], 0.005
+    )
+    assert link["counts"]["command"]["lost"] == 0
+
+
+def test_lockstep_processes_refuse_a_link_model(tmp_path):
+    argv = [sys.executable, "-m", "swarm", "up", "--robots", "4", "--clock", "lockstep"]
+    argv += ["--link", "wifi-lab", "--no-dashboard", "--no-record", "--runs-dir", str(tmp_path)]
+    argv += ["--port", str(free_port())]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert done.returncode != 0
+    assert "not yet in lockstep processes" in done.stderr + done.stdout
+    assert "Traceback" not in done.stderr
