@@ -133,6 +133,13 @@ class ControllerParams:
     contact_guard: bool = True
     contact_guard_distance: float = 0.02
     contact_guard_rule: Literal["stop", "project"] = "project"
+    # Deviations (named, off by default) for late information over a slow or lossy link
+    # (swarm/protocol/link.py): each neighbour's published point P advanced by its published
+    # velocity over the state's age (`neighbour_extrapolate`), and the age past which a
+    # neighbour is dropped (`neighbour_max_age`, s; None: STALE_PERIODS control periods,
+    # swarm/robot/core.py, docs/CONTROLLER.md trap 6).
+    neighbour_extrapolate: bool = False
+    neighbour_max_age: float | None = None
 
     def __post_init__(self) -> None:
         positive = (
@@ -179,6 +186,11 @@ class ControllerParams:
                     f"ControllerParams.{name} must be None or a finite number > 0 (a "
                     f"fraction of r_cage), got {value}"
                 )
+        age = self.neighbour_max_age
+        if age is not None and not (isinstance(age, int | float) and 0 < age <= 10.0):
+            raise ValueError(
+                f"ControllerParams.neighbour_max_age must be None or in (0, 10] s, got {age}"
+            )
         for name in ("gain_orbit_transport", "gain_orbit_hold"):
             value = getattr(self, name)
             if value is not None and not (

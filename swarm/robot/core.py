@@ -160,8 +160,13 @@ class AgentCore:
         return self._state(frame, q, theta, decision), (decision.v, decision.w)
 
     def neighbours(self, frame: SensorFrame, q: np.ndarray) -> NeighbourStates:
-        """Fresh neighbours' last states, in range, sorted by position (order-independent sums)."""
-        oldest = frame.stamp - STALE_PERIODS * frame.dt - 1e-9
+        """Fresh neighbours' last states, in range, sorted by position (order-independent sums);
+        with `neighbour_extrapolate`, each advanced by its velocity over its age."""
+        p = self.params
+        max_age = (
+            p.neighbour_max_age if p.neighbour_max_age is not None else STALE_PERIODS * frame.dt
+        )
+        oldest = frame.stamp - max_age - 1e-9
         qx, qy = q.tolist()
         rows = []
         for robot, heard in list(self.heard.items()):
@@ -175,9 +180,13 @@ class AgentCore:
                 if s.stamp < oldest - 10.0:
                     del self.heard[robot]
                 continue
-            if math.hypot(s.x - qx, s.y - qy) > self.params.sensing_radius:
+            x, y = s.x, s.y
+            if p.neighbour_extrapolate and frame.stamp > s.stamp:
+                age = frame.stamp - s.stamp
+                x, y = x + s.vx * age, y + s.vy * age
+            if math.hypot(x - qx, y - qy) > p.sensing_radius:
                 continue
-            rows.append((robot, s.x, s.y, s.mode, s.quorum))
+            rows.append((robot, x, y, s.mode, s.quorum))
         rows.sort(key=lambda r: (r[1], r[2], r[0]))
         return NeighbourStates.from_rows(rows)
 

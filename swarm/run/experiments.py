@@ -142,6 +142,9 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "feedforward=off": ({"feedforward": False}, {}),  # the paper's robots add no ċ
     "quorum_gap_rule=widest": ({"quorum_gap_rule": "widest"}, {}),  # a switch beside them
     "spacing_neighbours=ring": ({"spacing_neighbours": "ring"}, {}),  # a switch beside them
+    # For late information (a slow, lossy link): switches beside them.
+    "neighbour_extrapolate=on": ({"neighbour_extrapolate": True}, {}),
+    "neighbour_max_age=0.5": ({"neighbour_max_age": 0.5}, {}),
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),

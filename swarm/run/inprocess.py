@@ -19,7 +19,8 @@ With a link model (the scenario's `link`, swarm/protocol/link.py) every task, fr
 command goes through it: what it loses never arrives, and what it delays arrives at the first
 tick at or after its arrival time, before the robots step (a command: before the world steps). A
 robot steps on the newest frame that has reached it, and on none in a tick where none did (its
-motors keep the last command that reached them). With `link = "off"`, nothing of this runs.
+motors keep the last command that reached them, for at most the motors' watchdog). With
+`link = "off"`, nothing of this runs.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from swarm.scenario.config import Scenario
 from swarm.scenario.faults import FaultSchedule
 from swarm.scenario.streams import Streams
 from swarm.sim.floor import build_world, sensor_frames
+from swarm.sim.physics import WATCHDOG_S
 from swarm.supervisor.core import SupervisorCore
 from swarm.supervisor.setup import supervisor_setup
 
@@ -121,6 +123,7 @@ def run_inprocess(
     states: dict[str, RobotState] = {}  # the running robots' last states (the judge's view)
     faults = FaultSchedule(sc.faults)
     stopped: set[str] = set()  # robots whose agent was killed or frozen
+    commanded: dict[str, float] = {}  # when a robot's last command reached its motors
     transport_began: float | None = None  # when every running robot was first in TRANSPORT
     while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
         with_scan = scans and world.config.sensors.scan_due(world.time, last_scan)
@@ -188,6 +191,11 @@ def run_inprocess(
         for key, v, w in commands:
             if key in world.robots and key not in stopped:
                 world.set_command(key, v, w)
+                commanded[key] = world.time
+        if links is not None:  # the motors' watchdog, as the world server's in real time
+            for key in world.robots:
+                if world.time - commanded.get(key, world.time) > WATCHDOG_S:
+                    world.set_command(key, 0.0, 0.0)
         for key in stepped:
             state = states[key]
             for other, core in robots.items():

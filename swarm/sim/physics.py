@@ -34,6 +34,7 @@ from swarm.scenario.streams import Streams
 from swarm.sim.sensors import SensorSpec, laser_scan, tracked, wrap
 
 G = 9.81
+WATCHDOG_S = 0.5  # a robot's motors stop when no command has reached them for this long
 
 ROBOT_CATEGORY = 0b01
 OBJECT_CATEGORY = 0b10

@@ -33,15 +33,13 @@ from swarm.protocol.scarab_ros2 import ScarabConfig
 from swarm.sim.floor import sensor_frames, world_info
 from swarm.sim.latency import LatencyMeter
 from swarm.sim.lockstep import TickBarrier
-from swarm.sim.physics import World
+from swarm.sim.physics import WATCHDOG_S, World
 from swarm.sim.roster import Change, Join, Place, Remove, Restarted, Roster
 
 if TYPE_CHECKING:
     from swarm.sim.ros2_face import Ros2Face
 
 log = logging.getLogger("swarm.world")
-
-WATCHDOG_S = 0.5
 
 
 @dataclass
