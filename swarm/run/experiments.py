@@ -12,7 +12,7 @@ import hashlib
 import json
 import math
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from swarm.control.params import ControllerParams
@@ -292,17 +292,20 @@ def sweep_trials(
     controller: dict[str, Any] | None = None,
     scenario: dict[str, Any] | None = None,
 ) -> list[Trial]:
-    """E3: Table II's setup at a few team sizes for each value of one controller parameter."""
+    """E3: Table II's setup at a few team sizes for each value of one controller parameter, or
+    of one scenario key (E4: `link`, the link model's presets)."""
     out = []
+    keys = {f.name for f in fields(Scenario)} - {"controller"}
     for value in values:
-        params = {**(controller or {}), parameter: value}
+        params, extra = {**(controller or {})}, {**(scenario or {})}
+        (extra if parameter in keys else params)[parameter] = value
         for obj in objects:
             n_min, n_max = team_sizes(obj, params)
             named = {"n_min": n_min, "n_max": n_max}
             ns = sorted({named[s] if isinstance(s, str) else int(s) for s in sizes})
             for n in ns:
                 for i in range(trials):
-                    sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, params, scenario)
+                    sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, params, extra)
                     labels = {parameter: value, "object": obj, "n": n}
                     out.append(Trial(f"sweep-{parameter}", sc.as_dict(), labels))
     return out
