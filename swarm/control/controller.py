@@ -110,6 +110,7 @@ class CagingController:
         reference_velocity: Array | None = None,
         global_closure: bool | None = None,
         holding: bool = False,
+        obstacles: Array | None = None,
     ) -> Decision:
         """One control period.
 
@@ -117,7 +118,8 @@ class CagingController:
         reports it, `reference` the transport reference c(t) when the trajectory is running (None
         holds the cage on the object). `global_closure`, when given, replaces the local closure
         estimate (the paper's hardware runs, where a supervisor broadcast it). `holding`: the
-        reference rests at the goal (`gain_orbit_hold`).
+        reference rests at the goal (`gain_orbit_hold`). `obstacles`: points the contact guard
+        keeps clear of besides the neighbours (`departed_obstacle_s`).
         """
         p = self.params
         q = finite_point(q, "q")
@@ -184,6 +186,7 @@ class CagingController:
                 reference_velocity if new_mode == Mode.TRANSPORT else None,
                 p.orbit_gain(new_mode, holding),
                 self._spacing(q, centre, cage, new_mode, neighbours, dist2),
+                obstacles,
             )
         v, w = unicycle_command(u, theta, p.offset, p.v_max, p.w_max)
         return Decision(

@@ -191,9 +191,11 @@ def control_velocity(
     c_dot: Array | None = None,
     orbit_gain: float | None = None,
     spacing: Array | None = None,
+    obstacles: Array | None = None,
 ) -> Array:
     """Eq 14: u_i = −K_N ∇φ_i f(N_i) − K_T ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on, + the
-    even-spacing velocity when given); the contact guard acts on the sum."""
+    even-spacing velocity when given); the contact guard acts on the sum, keeping clear of the
+    neighbours and of `obstacles` (points P of robots no longer heard, `departed_obstacle_s`)."""
     q_i = finite_point(q_i, "q_i")
     c = finite_point(c, "c")
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
@@ -217,7 +219,8 @@ def control_velocity(
         u = u + spacing
     if params.contact_guard:
         distance = 2 * params.element_radius + params.contact_guard_distance
-        u = contact_guard(u, q_i, q_nbrs, distance, params.contact_guard_rule)
+        near = q_nbrs if obstacles is None or not len(obstacles) else np.vstack((q_nbrs, obstacles))
+        u = contact_guard(u, q_i, near, distance, params.contact_guard_rule)
     return u
 
 

@@ -140,6 +140,11 @@ class ControllerParams:
     # swarm/robot/core.py, docs/CONTROLLER.md trap 6).
     neighbour_extrapolate: bool = False
     neighbour_max_age: float | None = None
+    # Deviation (named, off by default): a neighbour no longer heard (its token gone, or its
+    # state past its age) stays an obstacle to the contact guard at its last point P for this
+    # many seconds (0: off). A robot whose battery died or whose computer hung still stands
+    # there, and without a laser in the loop nothing else tells its neighbours so.
+    departed_obstacle_s: float = 0.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -186,6 +191,11 @@ class ControllerParams:
                     f"ControllerParams.{name} must be None or a finite number > 0 (a "
                     f"fraction of r_cage), got {value}"
                 )
+        if not (math.isfinite(self.departed_obstacle_s) and 0 <= self.departed_obstacle_s <= 600):
+            raise ValueError(
+                "ControllerParams.departed_obstacle_s must be in [0, 600] s, "
+                f"got {self.departed_obstacle_s}"
+            )
         age = self.neighbour_max_age
         if age is not None and not (isinstance(age, int | float) and 0 < age <= 10.0):
             raise ValueError(

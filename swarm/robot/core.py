@@ -51,6 +51,7 @@ class AgentCore:
         self.cage: Cage | None = None
         self._tasks: dict[int, tuple[Task, Cage]] = {}  # recent tasks by seq (lockstep picks one)
         self.heard: dict[str, _Heard] = {}
+        self.departed: dict[str, RobotState] = {}  # last states of neighbours whose token went
         self._fresh = bus.FreshnessBook("RobotState")  # per neighbour, by its state's seq
         self._task_fresh = bus.freshness("Task")
         self._seq = 0
@@ -110,9 +111,35 @@ class AgentCore:
         return None
 
     def forget(self, robot: str) -> None:
-        """A neighbour's liveliness token went away: if it comes back, it starts fresh."""
-        self.heard.pop(robot, None)
+        """A neighbour's liveliness token went away: if it comes back, it starts fresh (with
+        `departed_obstacle_s`, its last point stays an obstacle for that long)."""
+        heard = self.heard.pop(robot, None)
         self._fresh.forget(robot)
+        if heard is not None and self.params.departed_obstacle_s:
+            self.departed[robot] = heard.state
+
+    def obstacles(self, frame: SensorFrame) -> np.ndarray | None:
+        """`departed_obstacle_s`: the last points P of neighbours gone or silent past their age
+        limit, for at most that long after their last state; None when off."""
+        horizon = self.params.departed_obstacle_s
+        if not horizon:
+            return None
+        max_age = self._max_age(frame)
+        points = []
+        for robot, s in list(self.departed.items()):
+            if frame.stamp - s.stamp > horizon:
+                del self.departed[robot]
+            else:
+                points.append((s.x, s.y))
+        for heard in self.heard.values():
+            age = frame.stamp - heard.state.stamp
+            if max_age < age <= horizon:
+                points.append((heard.state.x, heard.state.y))
+        return np.array(points, dtype=float).reshape(-1, 2)
+
+    def _max_age(self, frame: SensorFrame) -> float:
+        p = self.params
+        return p.neighbour_max_age if p.neighbour_max_age is not None else STALE_PERIODS * frame.dt
 
     def missing(self, frame: SensorFrame) -> list[str]:
         """Lockstep: robots the frame expects whose state for the previous tick is not in."""
@@ -153,6 +180,7 @@ class AgentCore:
                 reference_velocity=c_dot,
                 global_closure=task.global_closure,
                 holding=self.own_reference.holding,
+                obstacles=self.obstacles(frame),
             )
         except ValueError as exc:
             log.error("controller rejected its input (%s); motors stopped this period", exc)
@@ -177,7 +205,7 @@ class AgentCore:
                     continue
                 s = heard.previous
             if s.stamp < oldest:
-                if s.stamp < oldest - 10.0:
+                if s.stamp < oldest - max(10.0, p.departed_obstacle_s):
                     del self.heard[robot]
                 continue
             x, y = s.x, s.y

@@ -145,6 +145,7 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     # For late information (a slow, lossy link): switches beside them.
     "neighbour_extrapolate=on": ({"neighbour_extrapolate": True}, {}),
     "neighbour_max_age=0.5": ({"neighbour_max_age": 0.5}, {}),
+    "departed_obstacle_s=30": ({"departed_obstacle_s": 30.0}, {}),  # a switch beside them
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),
