@@ -1,10 +1,12 @@
 """Running a batch of trials: in parallel, resumable, nothing lost to a crash or Ctrl-C.
 
 Each trial is run by the in-process runner (the real agent, world and supervisor code, in
-lockstep). Finished trials are appended to `results.jsonl`, one run report per line with the
-provenance of the code that ran it, as they complete, so an interrupted batch resumes where it
-stopped; `batches.jsonl` records each batch's machine, provenance, seed block and wall time, and the
-seed ledger (`swarm/run/ledger.py`) each batch's block, refusing one its protocol forbids.
+lockstep), or, when its scenario says realtime, by `swarm up` as separate processes in real time,
+one at a time (`swarm/run/realtime_trial.py`). Finished trials are appended to `results.jsonl`,
+one run report per line with the provenance of the code that ran it, as they complete, so an
+interrupted batch resumes where it stopped; `batches.jsonl` records each batch's machine,
+provenance, seed block and wall time, and the seed ledger (`swarm/run/ledger.py`) each batch's
+block, refusing one its protocol forbids.
 """
 
 from __future__ import annotations
@@ -32,6 +34,12 @@ def run_trial(trial: Trial, traces: Path | None = None, bags: Path | None = None
     from swarm.supervisor.report import run_report, write_trace
 
     sc = Scenario(**trial.scenario)
+    if sc.clock == "realtime":  # as users run it: separate processes, in real time
+        from swarm.run.realtime_trial import run_trial_realtime
+
+        folder = (traces or Path(".")).parent
+        report = run_trial_realtime(trial.scenario, trial.id, folder)
+        return {"id": trial.id, "experiment": trial.experiment, "labels": trial.labels, **report}
     if bags is None:
         results, trace = run_inprocess(sc, trace=trial.trace, scans=False)
     else:
@@ -121,6 +129,8 @@ def run_batch(
     done = {row["id"] for row in load_results(results)}
     todo = [t for t in trials if t.id not in done]
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    if any(t.scenario.get("clock") == "realtime" for t in todo):
+        workers = 1  # real time on a CPU other trials share is not real time
     where = machine()
     if seeds is not None:
         ledger.record_batch(
