@@ -335,3 +335,22 @@ def test_experiment_trials_can_be_recorded_one_bag_each(tmp_path):
     bags = sorted((out / "bags").iterdir())
     assert [b.name for b in bags] == sorted(r["id"] for r in rows)
     assert all((b / "metadata.yaml").exists() for b in bags)
+
+
+@pytest.mark.timeout(240)
+def test_a_realtime_trial_runs_as_swarm_up_and_lands_in_the_results(tmp_path):
+    """`--set clock=realtime`: the batch runs its one trial by `swarm up` (separate processes, in
+    real time), one worker, and appends the run report like any other row."""
+    out = tmp_path / "rt"
+    argv = [sys.executable, "-m", "swarm", "experiment", "table2", "--objects", "torus"]
+    argv += ["--sizes", "5", "--per-band", "1", "--duration", "15", "--rows", "alone"]
+    argv += ["--set", "clock=realtime", "--out", str(out), "--no-progress", "--seeds", "tuning"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=220)
+    assert done.returncode == 0, done.stdout + done.stderr
+    (row,) = batch.load_results(out / "results.jsonl")
+    assert row["runner"] == "realtime" and row["scenario"]["clock"] == "realtime"
+    assert row["labels"] == {"supervisor": "alone", "object": "torus", "n": 5, "band": "small"}
+    assert 14.0 <= row["sim_time"] <= 16.0 and row["seed"] == 5001
+    (line,) = [json.loads(x) for x in (out / "batches.jsonl").read_text().splitlines()]
+    assert line["workers"] == 1 and line["ran"] == 1
+    assert list((out / "realtime").glob("*/trial*/report.json"))
