@@ -218,30 +218,36 @@ class CagingController:
         p = self.params
         if not p.spacing_gain or mode == Mode.APPROACH:
             return None
-        angle = math.atan2(q[1] - centre[1], q[0] - centre[0])
-        if p.spacing_neighbours == "ring":
+        gaps = None
+        if p.spacing_neighbours != "ring":
+            gaps = self._quorum_gaps(q, centre, cage)
+        if gaps is None and p.spacing_neighbours != "quorum":
             gaps = ring_gaps(q, centre, cage.radius, neighbours, dist2, p)
-            if gaps is None:
-                return None
-            plus, minus = gaps
-        else:
-            if self._adjacent_at is None:
-                return None
-            ahead, behind = self._adjacent_at
-            if (
-                max(
-                    distance_to_cage(ahead, centre, cage.radius),
-                    distance_to_cage(behind, centre, cage.radius),
-                )
-                > p.d_near
-            ):
-                return None
-            plus = _wrap_angle(math.atan2(ahead[1] - centre[1], ahead[0] - centre[0]) - angle)
-            minus = _wrap_angle(angle - math.atan2(behind[1] - centre[1], behind[0] - centre[0]))
-            if plus <= 0 or minus <= 0:
-                return None  # i± not on their sides of the circle (a robot off the ring's order)
+        if gaps is None:
+            return None
+        plus, minus = gaps
         _, t_i = frame_vectors(q, centre)
         return t_i * (p.spacing_gain * cage.radius * (plus - minus) / 2)
+
+    def _quorum_gaps(self, q: Array, centre: Array, cage: Cage) -> tuple[float, float] | None:
+        """Δ⁺, Δ⁻ to this step's quorum i± when both are on the ring and on their sides."""
+        if self._adjacent_at is None:
+            return None
+        ahead, behind = self._adjacent_at
+        if (
+            max(
+                distance_to_cage(ahead, centre, cage.radius),
+                distance_to_cage(behind, centre, cage.radius),
+            )
+            > self.params.d_near
+        ):
+            return None
+        angle = math.atan2(q[1] - centre[1], q[0] - centre[0])
+        plus = _wrap_angle(math.atan2(ahead[1] - centre[1], ahead[0] - centre[0]) - angle)
+        minus = _wrap_angle(angle - math.atan2(behind[1] - centre[1], behind[0] - centre[0]))
+        if plus <= 0 or minus <= 0:
+            return None  # i± not on their sides of the circle (a robot off the ring's order)
+        return plus, minus
 
     def _quorum_step(
         self, q: Array, centre: Array, cage: Cage, neighbours: NeighbourStates, dist: Array

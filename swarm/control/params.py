@@ -97,11 +97,12 @@ class ControllerParams:
     # the paper).
     spacing_gain: float = 0.5
     # Which neighbours the even spacing measures Δ± to: the adjacent agents i± of the quorum
-    # ("quorum": members only, so a ring with a gap wider than D_min never spreads across it), or
+    # ("quorum": members only, so a ring with a gap wider than D_min never spreads across it),
     # the nearest caging neighbours on the ring ahead and behind about c, whatever the gap
-    # ("ring": survivors of a cage that lost members spread to close the hole). A deviation
-    # switch, off by default.
-    spacing_neighbours: Literal["quorum", "ring"] = "quorum"
+    # ("ring": survivors of a cage that lost members spread to close the hole), or i± where the
+    # quorum has both and the ring's otherwise ("ends": only the ends of a broken ring spread).
+    # A deviation switch, off by default.
+    spacing_neighbours: Literal["quorum", "ring", "ends"] = "quorum"
     # Deviations (named): the robot's own reference (swarm/control/reference.py). The paper's
     # robots follow the broadcast c(t) as it is. `local_governor`: each robot's clock on the
     # path runs at a rate that falls from 1 to 0 as the error between c and its view of the
@@ -231,7 +232,7 @@ class ControllerParams:
         choices = {
             "quorum_neighbour_test": ("surface", "centre"),
             "quorum_gap_rule": ("element", "widest"),
-            "spacing_neighbours": ("quorum", "ring"),
+            "spacing_neighbours": ("quorum", "ring", "ends"),
             "beta0_rule": ("centred", "origin"),
             "pair_field_at": ("neighbour", "self"),
             "n_min_rule": ("eq15", "chord"),

@@ -142,6 +142,7 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "feedforward=off": ({"feedforward": False}, {}),  # the paper's robots add no ċ
     "quorum_gap_rule=widest": ({"quorum_gap_rule": "widest"}, {}),  # a switch beside them
     "spacing_neighbours=ring": ({"spacing_neighbours": "ring"}, {}),  # a switch beside them
+    "spacing_neighbours=ends": ({"spacing_neighbours": "ends"}, {}),  # a switch beside them
     # For late information (a slow, lossy link): switches beside them.
     "neighbour_extrapolate=on": ({"neighbour_extrapolate": True}, {}),
     "neighbour_max_age=0.5": ({"neighbour_max_age": 0.5}, {}),

@@ -179,6 +179,13 @@ def test_ring_spacing_spreads_across_a_gap_the_quorum_cannot_span():
     assert dr.u - d0.u == pytest.approx([0.0, 0.5 * 0.88 * 2.0 / 2], abs=1e-12)
     near = {"ahead": 0.9, "behind": -0.5}
     assert _ring_step(near, ring).u == pytest.approx(_ring_step(near, quorum).u, abs=1e-12)
+    # "ends": the quorum's i± where it has both, the ring's where it has not.
+    ends = replace_guard(ControllerParams(spacing_neighbours="ends"))
+    assert _ring_step(angles, ends).u == pytest.approx(dr.u, abs=1e-12)
+    assert _ring_step(near, ends).u == pytest.approx(_ring_step(near, quorum).u, abs=1e-12)
+    # Three on the ring, the quorum's i+ nearer than the ring's nearest: the rules part.
+    three = {"ahead": 0.9, "behind": -0.5, "beyond": 0.6}
+    assert _ring_step(three, ends).u == pytest.approx(_ring_step(three, quorum).u, abs=1e-12)
     # A caging neighbour 1.5 m out from the circle, or one in APPROACH, is not on the ring.
     others = NeighbourStates(
         positions=np.array([[0.88 * math.cos(2.5), 0.88 * math.sin(2.5)], [2.38, 0.2], [0.8, 0.1]]),
