@@ -1,2 +1,3 @@
 """Running the swarm: in one process (`inprocess`), as processes (`launcher`), as batches of
-trials (`experiments`), and the tables made from them (`results`)."""
+trials (`experiments`, `batch`; a realtime trial by `realtime_trial`), and the tables made from
+them (`results`)."""
