@@ -91,12 +91,25 @@ def test_a_fault_the_team_cannot_have_is_refused():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 33, open: the five survivors re-close in TRANSPORT with a gap wider than D_min "
-    "behind them and the torus leaves through it (docs/RELIABILITY.md, faults mid-transport)",
+    reason="issue 33, open: with the default spacing (quorum) the survivors' chain keeps a hole "
+    "wider than D_min and the torus leaves through it (docs/RELIABILITY.md, faults mid-transport)",
 )
 def test_the_survivors_carry_the_torus_home_without_an_escape():
     results, _ = run_inprocess(_scenario(42), scans=False)
     assert results["success"] and results["escapes"] == 0, results["reason"]
+
+
+def test_spacing_across_the_hole_carries_the_torus_home_and_the_departed_stay_obstacles():
+    """Kill two, freeze one of eight, deterministic: with `spacing_neighbours = ring` the ends of
+    the survivors' chain spread across the hole and the torus arrives with no escape; with
+    `departed_obstacle_s` too, no survivor pushes into the killed robot whose body stays."""
+    ring, _ = run_inprocess(_scenario(42, controller={"spacing_neighbours": "ring"}), scans=False)
+    assert ring["success"] and ring["escapes"] == 0, ring["reason"]
+    assert len(ring["faults"]) == 3 and ring["overlaps"] > 0  # r007 against r004's body
+    both = {"spacing_neighbours": "ring", "departed_obstacle_s": 30.0}
+    guarded, _ = run_inprocess(_scenario(42, controller=both), scans=False)
+    assert guarded["success"] and guarded["escapes"] == 0, guarded["reason"]
+    assert guarded["overlaps"] == 0
 
 
 @pytest.mark.timeout(240)
