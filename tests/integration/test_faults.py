@@ -3,15 +3,12 @@ a torus's eight killed and a third frozen once every robot is in TRANSPORT, repl
 the seed, listed in the report, and the frozen robot never kept as a live neighbour."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
 from swarm.robot.core import STALE_PERIODS
 from swarm.run import inprocess
 from swarm.run.inprocess import run_inprocess
-from swarm.run.processes import free_port
 from swarm.scenario.config import Scenario
 
 KILL_2_FREEZE_1 = [
@@ -119,21 +116,15 @@ def test_swarm_up_applies_the_scenarios_faults_to_its_agent_processes(tmp_path):
     the first one's body off the floor, lists the three in the run report, and still stops
     every process at the end (the frozen one continued first)."""
     from tests.integration.test_launcher import processes_of
-    from tests.support.swarm_run import toml
+    from tests.support.swarm_run import swarm_up_report, toml
 
-    port = free_port()
-    run = "faults" + str(port)
     scenario = tmp_path / "faults.toml"
     scenario.write_text(
         toml({"object": "torus", "robots": 8, "trajectory": "linear", "seed": 42})
         + "".join("\n[[faults]]\n" + toml(f) for f in KILL_2_FREEZE_1)
     )
-    argv = [sys.executable, "-m", "swarm", "up", "--scenario", str(scenario), "--run", run]
-    argv += ["--clock", "realtime", "--duration", "45", "--no-dashboard", "--no-record"]
-    argv += ["--port", str(port), "--runs-dir", str(tmp_path)]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=220)
-    out = done.stdout + done.stderr
-    report = json.loads((tmp_path / run / "report.json").read_text())
+    report, out, run = swarm_up_report(scenario, tmp_path, duration=45, timeout=220)
+    port = int(run.removeprefix("faults"))
     applied = report["faults"]
     assert [(f["key"], f["kind"]) for f in applied] == [
         ("r001", "kill"), ("r004", "kill"), ("r006", "freeze"),

@@ -2,7 +2,6 @@
 did per kind; realtime `swarm up` runs it at every robot's receiving end and its report adds up
 the robots' counts; lockstep processes refuse it."""
 
-import json
 import math
 import subprocess
 import sys
@@ -43,21 +42,14 @@ def test_the_in_process_runner_replays_the_link_and_counts_it():
 
 @pytest.mark.timeout(200)
 def test_swarm_up_runs_the_link_at_every_robots_end_and_reports_it(tmp_path):
-    from tests.support.swarm_run import toml
+    from tests.support.swarm_run import swarm_up_report, toml
 
-    port = free_port()
-    run = "link" + str(port)
     scenario = tmp_path / "link.toml"
     scenario.write_text(
         toml({"object": "torus", "robots": 5, "trajectory": "linear", "seed": 5})
         + '\n[link]\npreset = "wifi-lab"\nstate = { loss = 0.1 }\n'
     )
-    argv = [sys.executable, "-m", "swarm", "up", "--scenario", str(scenario), "--run", run]
-    argv += ["--clock", "realtime", "--duration", "20", "--no-dashboard", "--no-record"]
-    argv += ["--port", str(port), "--runs-dir", str(tmp_path)]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=180)
-    out = done.stdout + done.stderr
-    report = json.loads((tmp_path / run / "report.json").read_text())
+    report, out, _ = swarm_up_report(scenario, tmp_path, duration=20, timeout=180)
     link = report["link"]
     assert link["model"]["preset"] == "wifi-lab" and link["model"]["state"]["loss"] == 0.1, out
     state = link["counts"]["state"]

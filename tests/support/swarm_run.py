@@ -36,6 +36,28 @@ def toml(data: dict[str, Any]) -> str:
     return "".join(f"{k} = {toml_value(v)}\n" for k, v in data.items())
 
 
+def swarm_up_report(
+    scenario: Path, runs: Path, duration: float, timeout: float
+) -> tuple[dict[str, Any], str, str]:
+    """`swarm up --scenario FILE` in real time on a free port (no dashboard, no bag), to its end:
+    (the run report, the launcher's output, the run id)."""
+    import subprocess
+    import sys
+
+    from swarm.run.processes import free_port
+
+    port = free_port()
+    run = scenario.stem + str(port)
+    argv = [sys.executable, "-m", "swarm", "up", "--scenario", str(scenario), "--run", run]
+    argv += ["--clock", "realtime", "--duration", str(duration), "--no-dashboard", "--no-record"]
+    argv += ["--port", str(port), "--runs-dir", str(runs)]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
+    out = done.stdout + done.stderr
+    report = runs / run / "report.json"
+    assert report.exists(), out
+    return json.loads(report.read_text()), out, run
+
+
 def agent_keys(count: int) -> list[str]:
     """The keys `SwarmRun.start` gives its agents. A robot's tracker noise comes from a stream
     keyed by its name, so an in-process run matches this one only with these names."""
