@@ -65,6 +65,10 @@ def test_three_hosts_cage_and_a_cut_host_stops_safely(hosts, tmp_path):
                 "duration": 400.0,
             }
         )
+        # Two of six stop mid-transport when their host is cut: with the default spacing the
+        # survivors' hole lets the torus out in some runs (issue 33; docs/RELIABILITY.md), which
+        # is not what this test is about. The ring's spacing closes it.
+        + '\n[controller]\nspacing_neighbours = "ring"\n'
     )
     local = f"tcp/127.0.0.1:{ROUTER_PORT}"
     configs = {
