@@ -193,6 +193,8 @@ def _experiment(out, *extra: str) -> list[str]:
 def test_table2_smoke_run_resumes_after_interruption(tmp_path):
     out = tmp_path / "t2"
     results = out / "results.jsonl"
+    # The nearest ledger above the results is the batch's: this one, whatever /tmp holds.
+    (tmp_path / "seed-ledger.jsonl").touch()
     proc = subprocess.Popen(_experiment(out), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 120
