@@ -141,7 +141,11 @@ def test_realtime_faults_hung_robot_router_restart_and_dashboard(swarm, procs, r
     """Realtime, six robots: the dashboard is killed (nobody notices), a robot hangs (SIGSTOP:
     its token stays until the lease runs out) and the router is killed and restarted. The task
     still succeeds."""
-    run = swarm(**TORUS_TO_GOAL, robots=6, clock="realtime", duration=400.0)
+    # One of six hangs mid-transport: with the default spacing the five left can leave a hole the
+    # torus slips out of in some runs (issue 33; docs/RELIABILITY.md), which is not what this test
+    # is about. The ring's spacing closes it.
+    ring = {"spacing_neighbours": "ring"}
+    run = swarm(**TORUS_TO_GOAL, robots=6, clock="realtime", duration=400.0, controller=ring)
     run.start(6)
     dashboard = procs.start(
         "dashboard",
