@@ -109,6 +109,10 @@ class ControllerParams:
     # object grows from `local_governor_resume` to `local_governor_hold` r_cage. `endgame`
     # "integral": once the path is done, each robot moves its centre by k ∫ (goal − its view of
     # the object) dt, |offset| ≤ λ r_cage, resting within `endgame_deadband` (eps + l).
+    # `endgame_cap` (a deviation switch, "offset" by default) says what λ r_cage bounds: the
+    # offset, or ("object") the distance from the moved centre to the robot's view of the object,
+    # so that a cage whose object rests far off its centre (the L, the tee) pushes it all the way
+    # home and still never leaves it.
     local_governor: bool = True
     local_governor_resume: float = 0.4
     local_governor_hold: float = 0.6
@@ -116,6 +120,7 @@ class ControllerParams:
     endgame: Literal["off", "integral"] = "integral"
     endgame_gain: float = 0.1  # k (1/s)
     endgame_limit: float = 0.5  # λ
+    endgame_cap: Literal["offset", "object"] = "offset"
     endgame_deadband: float = 0.5
     # Deviations (named, on by default): recapture. A robot whose view of the object lies farther
     # than this many r_cage from its own centre (the object has left the ring) moves its centre
@@ -241,6 +246,7 @@ class ControllerParams:
             "element_radius_rule": ("r+l", "r"),
             "contact_guard_rule": ("stop", "project"),
             "endgame": ("off", "integral"),
+            "endgame_cap": ("offset", "object"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:

@@ -14,7 +14,9 @@ own tracker reports it, with identical code, no identities and no new messages
   reference point rests where the ring leaves room, farther from the centre than eps + l. Once τ
   reaches the end of the path, the robot moves its own centre by an offset
       ȯff = k (g − o_f)  while |g − o_f| > b (eps + l),   |off| ≤ λ r_cage,
-  so that the cage pushes the object home and holds it there.
+  so that the cage pushes the object home and holds it there. With `endgame_cap` = "object"
+  the bound is |g + off − o_f| ≤ λ r_cage instead: the centre never leaves the object, and an
+  object that rests far off the centre is still pushed all the way home.
 * **Recapture** (`endgame_recapture` after the path, `transport_recapture` on it): a robot whose
   view of the object lies beyond that many r_cage of its own centre moves its centre onto the
   object (an object that slipped out of a closed ring is otherwise never caught again).
@@ -166,10 +168,20 @@ class LocalReference:
             return
         offset = self.offset + p.endgame_gain * dt * error
         limit = p.endgame_limit * cage.radius
-        size = float(np.hypot(*offset))
-        if size > limit and size > float(np.hypot(*self.offset)):
-            offset *= max(limit, float(np.hypot(*self.offset))) / size  # grows to λ r_cage at most
-        self.offset = offset
+        if p.endgame_cap == "object":  # the centre g + off grows to λ r_cage from o_f at most
+            away = _capped(goal + offset - view, goal + self.offset - view, limit)
+            self.offset = view - goal + away
+        else:  # |off| grows to λ r_cage at most
+            self.offset = _capped(offset, self.offset, limit)
+
+
+def _capped(new: Array, old: Array, limit: float) -> Array:
+    """`new`, shortened to the larger of `limit` and |old| if it is longer than both: a bound
+    that stops growth without snapping back a vector already beyond it."""
+    size = float(np.hypot(*new))
+    if size > limit and size > float(np.hypot(*old)):
+        return new * (max(limit, float(np.hypot(*old))) / size)
+    return new
 
 
 def _nearest_time(traj: Trajectory, shared: float, observed: Array) -> float:

@@ -147,6 +147,12 @@ DEVIATIONS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "neighbour_extrapolate=on": ({"neighbour_extrapolate": True}, {}),
     "neighbour_max_age=0.5": ({"neighbour_max_age": 0.5}, {}),
     "departed_obstacle_s=30": ({"departed_obstacle_s": 30.0}, {}),  # a switch beside them
+    # The end-game's bound on the centre's distance from the object, not on the offset.
+    "endgame_cap=object": ({"endgame_cap": "object", "endgame_limit": 0.9}, {}),
+    "ring+endgame_cap=object": (
+        {"spacing_neighbours": "ring", "endgame_cap": "object", "endgame_limit": 0.9},
+        {},
+    ),
     # The supervisor's measures, off by default since the robots pace and finish the transport
     # themselves: each switched on alone (on the paper's robots' defaults they were switched off).
     "reference_governor=on": ({}, {"reference_governor": True}),

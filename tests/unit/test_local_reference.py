@@ -56,6 +56,34 @@ def test_an_object_resting_off_the_goal_moves_the_centre_the_other_way():
     assert math.hypot(*game.offset) == pytest.approx(ON.endgame_limit * CAGE.radius)
 
 
+def test_the_object_cap_bounds_the_centre_from_the_object_not_the_offset():
+    """`endgame_cap` = "object": an object that follows the centre but rests 0.6 m behind it (a
+    concave object leaning on the ring's far side) is pushed past |off| = λ r_cage all the way
+    home; a stuck one stops the centre λ r_cage from it."""
+    cap = ControllerParams(
+        endgame="integral", local_governor=False, endgame_cap="object", endgame_limit=0.9
+    )
+    game = LocalReference(cap)
+    start = GOAL + np.array([0.0, 0.7])
+    lag = np.array([0.0, 0.6])  # the object rests this far north of the centre, once it leans
+
+    def follows(t: float) -> np.ndarray:
+        c = GOAL + game.offset
+        return c + lag if c[1] + lag[1] < start[1] else start
+
+    _run(game, follows, 40.0, 400.0)
+    assert math.hypot(*game.offset) > ON.endgame_limit * CAGE.radius  # past the default cap
+    home = math.hypot(*(game.offset + lag))  # the object's distance from the goal
+    assert home <= cap.endgame_deadband * (CAGE.eps + cap.offset) + 0.01
+    stuck = LocalReference(cap)
+    _run(stuck, lambda t: start, 40.0, 400.0)
+    away = math.hypot(*(GOAL + stuck.offset - start))
+    assert away == pytest.approx(cap.endgame_limit * CAGE.radius)
+    plain = LocalReference(ON)  # the default cap: the offset stops at λ r_cage, short of home
+    _run(plain, lambda t: start, 40.0, 400.0)
+    assert math.hypot(*plain.offset) == pytest.approx(ON.endgame_limit * CAGE.radius)
+
+
 def test_it_rests_within_the_deadband_and_restarts_for_a_new_goal():
     game = LocalReference(ON)
     near = GOAL + np.array([0.5 * ON.endgame_deadband * (CAGE.eps + ON.offset), 0.0])
