@@ -313,3 +313,39 @@ class DelayLine:
                 call()
             except Exception:
                 log.exception("a delayed message's delivery failed")
+
+
+class SimLink:
+    """The link model in simulated time, for lockstep runs: a message `send` says arrives later
+    is held until `due` is asked at a time at or after its arrival (the first tick there).
+
+    Held messages come out in the order (arrival, kind, sender, order sent), which depends on
+    nothing but the messages themselves: the in-process runner, which holds every robot's, and
+    a robot's own process, which holds its own, hand each robot the same messages at the same
+    ticks in the same order."""
+
+    def __init__(self, links: Links) -> None:
+        self.links = links
+        self._held: list[tuple[float, str, str, int, str, Any]] = []
+        self._order = 0
+
+    def send(
+        self, kind: str, sender: str, receiver: str, now: float, message: Any, size: int = 0
+    ) -> bool:
+        """True if `message`, sent at `now`, arrives at once; False if it is lost or held."""
+        at = self.links.send(kind, sender, receiver, now, size)
+        if at is None:
+            return False
+        if at <= now:
+            return True
+        self._order += 1
+        heapq.heappush(self._held, (at, kind, sender, self._order, receiver, message))
+        return False
+
+    def due(self, now: float) -> list[tuple[str, str, str, Any]]:
+        """The held messages that have arrived by `now`: (kind, sender, receiver, message)."""
+        out = []
+        while self._held and self._held[0][0] <= now:
+            _, kind, sender, _, receiver, message = heapq.heappop(self._held)
+            out.append((kind, sender, receiver, message))
+        return out

@@ -25,7 +25,6 @@ motors keep the last command that reached them, for at most the motors' watchdog
 
 from __future__ import annotations
 
-import heapq
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -35,12 +34,11 @@ import msgspec
 
 from swarm.control.modes import Mode
 from swarm.protocol import bus
-from swarm.protocol.link import Links
+from swarm.protocol.link import Links, SimLink
 from swarm.protocol.messages import (
     MotorCommand,
     MotorLimits,
     RobotState,
-    SensorFrame,
     Task,
     encode,
 )
@@ -48,8 +46,8 @@ from swarm.robot.core import STALE_PERIODS, AgentCore
 from swarm.scenario.config import Scenario
 from swarm.scenario.faults import FaultSchedule
 from swarm.scenario.streams import Streams
-from swarm.sim.floor import build_world, sensor_frames
-from swarm.sim.physics import WATCHDOG_S
+from swarm.sim.floor import build_world
+from swarm.sim.tick import LockstepFloor
 from swarm.supervisor.core import SupervisorCore
 from swarm.supervisor.setup import supervisor_setup
 
@@ -87,29 +85,22 @@ def run_inprocess(
     robots = {key: AgentCore(key, params) for key in names}
 
     wire = bus.Keys("run")
-    link = sc.link_config()
     # Any `link` but "off" runs the model, even one that impairs nothing (the tests' zero model).
-    links = None if sc.link == "off" else Links(link, Streams(sc.seed).rng, STALE_PERIODS * sc.dt)
-    # Messages in flight: (arrival, order sent, kind, receiver, sender, message).
-    pending: list[tuple[float, int, str, str, str, Any]] = []
-
-    def send(kind: str, sender: str, receiver: str, message: Any) -> bool:
-        """Through the link model: True if `message` arrives now; False if it is lost or on
-        its way (then in `pending`)."""
-        assert links is not None
-        size = len(encode(message)) if link.spec(kind).bandwidth_kbps else 0
-        at = links.send(kind, sender, receiver, world.time, size)
-        if at is None:
-            return False
-        if at <= world.time:
-            return True
-        heapq.heappush(pending, (at, links.counts[kind].sent, kind, receiver, sender, message))
-        return False
+    links = None
+    if sc.link != "off":
+        links = Links(sc.link_config(), Streams(sc.seed).rng, STALE_PERIODS * sc.dt)
+    # Frames and commands through the floor's holding of the model, states and tasks through the
+    # robots' (in processes, the world server's and each robot's own).
+    floor = LockstepFloor(world, SimLink(links) if links is not None else None, scans=scans)
+    link = SimLink(links) if links is not None else None
+    announced: list[Task] = []  # tasks broadcast while judging this tick (through the link after)
 
     def announce(task: Task) -> None:  # the broadcast reaches every robot by a direct call
-        for key, core in robots.items():
-            if links is None or send("task", "supervisor", key, task):
+        if link is None:
+            for core in robots.values():
                 core.accept_task(task)
+        else:
+            announced.append(task)
         if tap is not None:
             tap(wire.task, world.time, encode(task))
 
@@ -119,20 +110,15 @@ def run_inprocess(
         world.add_robot(key, pose)
     limits = MotorLimits(v_max=world.config.robot.v_max, w_max=world.config.robot.w_max)
     task_seq = sup.task.seq
-    last_scan = -1e9
     states: dict[str, RobotState] = {}  # the running robots' last states (the judge's view)
     faults = FaultSchedule(sc.faults)
     stopped: set[str] = set()  # robots whose agent was killed or frozen
-    commanded: dict[str, float] = {}  # when a robot's last command reached its motors
     transport_began: float | None = None  # when every running robot was first in TRANSPORT
     while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
-        with_scan = scans and world.config.sensors.scan_due(world.time, last_scan)
-        if with_scan:
-            last_scan = world.time
+        if link is not None:  # what was broadcast before this tick's frames went out
+            _deliver(link, robots, announced)
         # No barrier here (states are handed over below), so the frames name no robots to wait for.
-        frames = sensor_frames(
-            world, with_scan=with_scan, lockstep=True, expect_from=set(), task_seq=task_seq
-        )
+        frames = floor.frames(expect_from=(), task_seq=task_seq)
         truth = world.truth("lockstep")
         if tap is not None:
             tap(wire.truth, truth.stamp, encode(truth))
@@ -155,53 +141,35 @@ def run_inprocess(
                 frames.pop(key, None)
             faults.record(fault, key, world.time)
             states.pop(key, None)
-        commands: list[tuple[str, float, float]] = []  # reached the world this tick
-        stepped: list[str] = []  # robots that stepped this tick (a frame reached them)
-        if links is not None:
-            frames = _through_links(frames, send)
-            while pending and pending[0][0] <= world.time:
-                _, _, kind, receiver, sender, message = heapq.heappop(pending)
+        if link is not None:
+            for kind, sender, receiver, message in link.due(world.time):
                 if kind == "state":
                     robots[receiver].hear(sender, message, world.time)
                 elif kind == "task":
                     robots[receiver].accept_task(message)
-                elif kind == "sensors":
-                    if receiver not in frames or frames[receiver].tick < message.tick:
-                        frames[receiver] = message
-                elif kind == "command":
-                    commands.append((sender, message[0], message[1]))
-        if links is None:
+        else:
             states = {}  # every running robot steps every tick
+        commands: dict[str, tuple[float, float]] = {}
         for key, frame in frames.items():
             if key in stopped:
-                world.set_command(key, 0.0, 0.0)
                 continue
-            if key not in world.robots:
-                continue  # a frame in flight to a robot since taken off the floor
             core = robots[key]
+            if link is not None:  # the newest frame, maybe delayed: the realtime rules apply
+                frame = msgspec.structs.replace(frame, lockstep=False)
             state, command = core.step(frame, *core.task_for(frame.task_seq))
-            stepped.append(key)
-            v, w = limits.saturate(*command) if command else (0.0, 0.0)
-            if links is None or send("command", key, "world", (v, w)):
-                commands.append((key, v, w))
+            commands[key] = limits.saturate(*command) if command else (0.0, 0.0)
             states[key] = state
             if tap is not None:
+                v, w = commands[key]
                 tap(wire.state(key), frame.stamp, encode(state))
                 tap(wire.cmd(key), frame.stamp, encode(MotorCommand(0, frame.tick, v, w)))
-        for key, v, w in commands:
-            if key in world.robots and key not in stopped:
-                world.set_command(key, v, w)
-                commanded[key] = world.time
-        if links is not None:  # the motors' watchdog, as the world server's in real time
-            for key in world.robots:
-                if world.time - commanded.get(key, world.time) > WATCHDOG_S:
-                    world.set_command(key, 0.0, 0.0)
-        for key in stepped:
-            state = states[key]
+        floor.step(commands, stopped)
+        for key in commands:  # each state to every other robot, at the time it was sent
             for other, core in robots.items():
-                if other != key and (links is None or send("state", key, other, state)):
-                    core.hear(key, state, world.time)
-        world.step()
+                if other != key and (
+                    link is None or link.send("state", key, other, truth.stamp, states[key])
+                ):
+                    core.hear(key, states[key], truth.stamp)
     results = {**sup.results(), "runner": "inprocess", "wall_time": time.monotonic() - wall0}
     results["ticks"] = world.tick
     results["faults"] = faults.applied
@@ -211,15 +179,11 @@ def run_inprocess(
     return results, sup.trace
 
 
-def _through_links(
-    frames: dict[str, SensorFrame], send: Callable[[str, str, str, Any], bool]
-) -> dict[str, SensorFrame]:
-    """This tick's frames that reach their robots at once; the others are lost or in flight.
-    Each is marked realtime: a delayed frame is older than the neighbours' states that are in,
-    which the lockstep rule of `AgentCore.neighbours` would set aside."""
-    out = {}
-    for key, frame in frames.items():
-        frame = msgspec.structs.replace(frame, lockstep=False)
-        if send("sensors", "world", key, frame):
-            out[key] = frame
-    return out
+def _deliver(link: SimLink, robots: dict[str, AgentCore], tasks: list[Task]) -> None:
+    """The supervisor's broadcasts to every robot through `link`, each at the time it was made
+    (its stamp); those it holds come out of `link.due` later. `tasks` is emptied."""
+    for task in tasks:
+        for key, core in robots.items():
+            if link.send("task", "supervisor", key, task.stamp, task):
+                core.accept_task(task)
+    tasks.clear()
