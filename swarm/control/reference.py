@@ -169,8 +169,8 @@ class LocalReference:
         offset = self.offset + p.endgame_gain * dt * error
         limit = p.endgame_limit * cage.radius
         if p.endgame_cap == "object":  # the centre g + off grows to λ r_cage from o_f at most
-            away = _capped(goal + offset - view, goal + self.offset - view, limit)
-            self.offset = view - goal + away
+            from_object = _capped(goal + offset - view, goal + self.offset - view, limit)
+            self.offset = view - goal + from_object
         else:  # |off| grows to λ r_cage at most
             self.offset = _capped(offset, self.offset, limit)
 
