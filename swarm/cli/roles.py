@@ -15,6 +15,8 @@ from swarm.protocol import bus, zenoh_config
 
 if TYPE_CHECKING:
     from swarm.hal.base import RobotHAL
+    from swarm.protocol.link import Links
+    from swarm.scenario.config import Scenario
 
 log = logging.getLogger("swarm.cli")
 
@@ -63,6 +65,7 @@ def _world(args: argparse.Namespace) -> int:
                 publish_truth=not args.no_truth,
                 latency_min_robots=args.latency_min_robots,
             ),
+            links=_links(sc) if sc.clock == "lockstep" else None,
         )
         log.info(
             "world up: %s, %d robots expected, clock %s, seed %d",
@@ -99,12 +102,21 @@ def _tracker(args: argparse.Namespace) -> int:
     return 0
 
 
-def _agent(args: argparse.Namespace) -> int:
+def _links(sc: Scenario) -> Links | None:
+    """The scenario's link model for one process (None: off); every process draws each
+    channel's fate from the same named stream of the run's seed."""
     from swarm.protocol.link import Links
-    from swarm.robot.agent import Agent
     from swarm.robot.core import STALE_PERIODS
-    from swarm.scenario.config import Scenario
     from swarm.scenario.streams import Streams
+
+    if sc.link == "off":
+        return None
+    return Links(sc.link_config(), Streams(sc.seed).rng, STALE_PERIODS * sc.dt)
+
+
+def _agent(args: argparse.Namespace) -> int:
+    from swarm.robot.agent import Agent
+    from swarm.scenario.config import Scenario
 
     key = args.key or uuid.uuid4().hex[:10]
     configure("agent", key, args.log_level)
@@ -119,11 +131,14 @@ def _agent(args: argparse.Namespace) -> int:
             from swarm.hal.scarab import ScarabHAL
 
             hal = ScarabHAL(session, bus.Keys(args.run), key, scarab_config(args.hal_config))
-        links = None
-        if sc.link != "off":
-            links = Links(sc.link_config(), Streams(sc.seed).rng, STALE_PERIODS * sc.dt)
         agent = Agent(
-            session, bus.Keys(args.run), hal, params, state_cells=sc.state_cells, links=links
+            session,
+            bus.Keys(args.run),
+            hal,
+            params,
+            state_cells=sc.state_cells,
+            links=_links(sc),
+            clock=sc.clock,
         )
         try:
             agent.run(stop)

@@ -67,7 +67,7 @@ class SimulatedHAL(RobotHAL):
     def set_velocity(self, v: float, w: float) -> tuple[float, float]:
         v, w = self.limits.saturate(v, w)
         self._seq += 1
-        tick = self._frame.tick if self._frame is not None else 0
+        tick = self._frame.answers_tick if self._frame is not None else 0
         self._cmd.put(
             encode(MotorCommand(seq=self._seq, tick=tick, v=v, w=w)),
             source_info=bus.named(self._cmd, self._seq),

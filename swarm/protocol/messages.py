@@ -116,6 +116,20 @@ class SensorFrame(Message, frozen=True):
     lockstep: bool = False
     expect: list[RobotKey] = []
     task_seq: Count = 0  # lockstep: the task (by seq) in force for this tick
+    # Lockstep through a link model: the tick this frame reaches its robot at, and its time (a
+    # frame the link delayed was measured at `tick`, `stamp`); None: at its own tick.
+    arrives_tick: Count | None = None
+    arrives_stamp: Time | None = None
+
+    @property
+    def answers_tick(self) -> int:
+        """The lockstep tick this frame is answered at (its command's tick)."""
+        return self.tick if self.arrives_tick is None else self.arrives_tick
+
+    @property
+    def answers_stamp(self) -> float:
+        """The time of `answers_tick`."""
+        return self.stamp if self.arrives_stamp is None else self.arrives_stamp
 
 
 # --- Agents ------------------------------------------------------------------------------------
@@ -145,6 +159,15 @@ class RobotState(Message, frozen=True):
     rejected: dict[str, Count] = {}
     # The link model at this robot's end (swarm/protocol/link.py), by "<kind> <count>" (totals).
     link: dict[str, Count] = {}
+    # Lockstep through a link model: the tick it was sent at and its time (a robot may step on a
+    # frame the link delayed; `tick` and `stamp` are that frame's); None: at its own tick.
+    sent_tick: Count | None = None
+    sent_stamp: Time | None = None
+
+    @property
+    def answered_tick(self) -> int:
+        """The lockstep tick this state answers (the barriers' and the judge's tick)."""
+        return self.tick if self.sent_tick is None else self.sent_tick
 
 
 # --- Supervisor --------------------------------------------------------------------------------
@@ -275,6 +298,11 @@ class WorldTruth(Message, frozen=True):
     dropped_robots: list[RobotKey] = []  # lockstep robots dropped for not answering
     epoch: str = ""  # one per world process: a change means the world server restarted
     tracker: TrackerView | None = None  # None: no tracker view, the supervisor cannot act
+    # Lockstep through a link model: the robots that answered the previous tick (the only states
+    # of it to wait for; None: every robot's), and the model's counts at the world's end (frames
+    # and motor commands, by "<kind> <count>", totals).
+    answered: list[RobotKey] | None = None
+    link: dict[str, Count] = {}
 
 
 class WorldInfo(Message, frozen=True):

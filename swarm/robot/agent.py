@@ -24,13 +24,16 @@ import zenoh
 from swarm.control.params import ControllerParams
 from swarm.hal.base import RobotHAL
 from swarm.protocol import bus
-from swarm.protocol.link import DelayLine, Links
+from swarm.protocol.link import DelayLine, Links, SimLink
 from swarm.protocol.messages import RobotState, SensorFrame, Task, encode
 from swarm.robot.core import AgentCore
 
 log = logging.getLogger("swarm.agent")
 
 LOCKSTEP_WAIT_S = 2.0
+# A message sent to this robot, lockstep through the link model, before its tick comes: (sent
+# at, kind, sender, seq, message, the sender's publisher).
+_Sent = tuple[float, str, str, int, RobotState | Task, str | None]
 
 
 class StepCost:
@@ -63,8 +66,11 @@ class Agent:
     """The agent process: `AgentCore` fed from the bus and the HAL.
 
     With a link model (`links`, swarm/protocol/link.py) what reaches this robot goes through it
-    at its receiving end — neighbours' states, tasks, the HAL's frames — and so do its motor
-    commands: lost, or handed on after their delay by a `DelayLine`.
+    at its receiving end. In real time: neighbours' states, tasks, the HAL's frames and its own
+    motor commands, each lost or handed on after its delay by a `DelayLine`. In lockstep
+    (`clock`): neighbours' states and tasks, in simulated time (`SimLink`), each released at the
+    first tick at or after its arrival, while the world server runs the model for frames and
+    commands (swarm/sim/tick.py); the barrier waits for what was sent, not for what arrived.
     """
 
     def __init__(
@@ -75,13 +81,22 @@ class Agent:
         params: ControllerParams | None = None,
         state_cells: float = 0.0,
         links: Links | None = None,
+        clock: str = "realtime",
     ) -> None:
         self.session, self.keys, self.hal = session, keys, hal
         self.links = links
         self._link_lock = threading.Lock()
         self._hal_lock = threading.Lock()
         self._t0 = time.monotonic()  # the link model's clock starts with the process
-        self._delay = DelayLine(f"link-{hal.key}") if links is not None else None
+        lockstep = links is not None and clock == "lockstep"
+        self._delay = DelayLine(f"link-{hal.key}") if links and not lockstep else None
+        self._held = SimLink(links) if links is not None and lockstep else None
+        # Lockstep through the link: what was sent to this robot until its tick comes, and what
+        # the barrier has seen sent.
+        self._sent: list[_Sent] = []
+        self._sent_ticks: dict[str, int] = {}  # each robot's newest answered tick
+        self._sent_seqs: dict[str, int] = {}
+        self._sent_task = 0
         self._arrived: queue.Queue[SensorFrame] = queue.Queue()  # frames through the link
         # Neighbour discovery by cells (Scenario.state_cells): subscribe to the 3 x 3 cells around
         # one's own. A cell is wider than the sensing radius and the lockstep barrier's radius by
@@ -127,6 +142,15 @@ class Agent:
         if state is None:
             return
         source = bus.source_of(sample)
+        if self._held is not None:
+            with self._cond:
+                if state.seq > self._sent_seqs.get(robot, -1):  # not a second copy (cells)
+                    self._sent_seqs[robot] = state.seq
+                    self._sent_ticks[robot] = state.answered_tick
+                    at = state.stamp if state.sent_stamp is None else state.sent_stamp
+                    self._sent.append((at, "state", robot, state.seq, state, source))
+                    self._cond.notify_all()
+            return
 
         def hear() -> None:
             with self._cond:
@@ -173,14 +197,22 @@ class Agent:
         if task is None:
             return
         with self._cond:
-            why = self.core.accept_task(task, source)
-            if why is not None:
-                kind = why.split(":")[0]
-                self.task_inbox.reject(
-                    key_expr, kind if kind in ("stale", "held") else "invalid", why
-                )
+            if self._held is not None:
+                if task.seq > self._sent_task:  # each once (re-broadcasts, query replies)
+                    self._sent_task = task.seq
+                    self._sent.append((task.stamp, "task", "supervisor", task.seq, task, source))
+                    self._cond.notify_all()
                 return
-            self._cond.notify_all()
+            self._take_task(key_expr, task, source)
+
+    def _take_task(self, key_expr: str, task: Task, source: str | None) -> None:
+        """(lock held) `task` to the core; a refusal is counted."""
+        why = self.core.accept_task(task, source)
+        if why is not None:
+            kind = why.split(":")[0]
+            self.task_inbox.reject(key_expr, kind if kind in ("stale", "held") else "invalid", why)
+            return
+        self._cond.notify_all()
 
     def _on_task_query(self, query: zenoh.Query) -> None:
         with self._cond:
@@ -201,7 +233,7 @@ class Agent:
 
     def run(self, stop: threading.Event) -> None:
         idle_warned = False
-        if self.links is not None:
+        if self._delay is not None:
             threading.Thread(target=self._pump_frames, args=(stop,), daemon=True).start()
         while not stop.is_set():
             frame = self._next_frame(timeout=1.0)
@@ -225,8 +257,9 @@ class Agent:
                 self._through("sensors", "world", self.key, partial(self._arrived.put, frame))
 
     def _next_frame(self, timeout: float) -> SensorFrame | None:
-        """The newest frame that has reached this robot (with a link model, through it)."""
-        if self.links is None:
+        """The newest frame that has reached this robot (with a link model in real time, through
+        it; in lockstep the world server sends only what reached it)."""
+        if self._delay is None:
             return self.hal.wait_frame(timeout)
         try:
             frame = self._arrived.get(timeout=timeout)
@@ -247,11 +280,15 @@ class Agent:
     def step(self, frame: SensorFrame) -> None:
         """One control period: Fig. 3 (sense → decide → act → tell)."""
         t0 = time.thread_time()
+        lockstep = frame.lockstep
         with self._cond:
-            if frame.lockstep:
-                self._await_lockstep_inputs(frame)
-            task, cage = self.core.task_for(frame.task_seq if frame.lockstep else 0)
-            state, command = self.core.step(frame, task, cage)
+            if lockstep and self._held is not None:
+                state, command = self._step_through_link(frame)
+            else:
+                if lockstep:
+                    self._await_lockstep_inputs(frame)
+                task, cage = self.core.task_for(frame.task_seq if lockstep else 0)
+                state, command = self.core.step(frame, task, cage)
         dropped = self.rejected()
         if dropped:  # the report counts every process's drops (the supervisor adds them up)
             state = msgspec.structs.replace(state, rejected=dropped)
@@ -260,9 +297,9 @@ class Agent:
                 state = msgspec.structs.replace(state, link=self.links.totals())
         t1 = time.thread_time()
         if self.state_cells:
-            self._publish_by_cell(state, frame.lockstep)
+            self._publish_by_cell(state, lockstep)
         else:
-            pub = self._publisher(frame.lockstep)
+            pub = self._publisher(lockstep)
             pub.put(encode(state), source_info=bus.named(pub, state.seq))
         self._through("command", self.key, "world", lambda: self._command(command))
         self.cost.add(t1 - t0, time.thread_time() - t1)
@@ -311,9 +348,49 @@ class Agent:
             )
         return self._state_pub
 
-    def _await_lockstep_inputs(self, frame: SensorFrame) -> None:
+    def _step_through_link(
+        self, frame: SensorFrame
+    ) -> tuple[RobotState, tuple[float, float] | None]:
+        """Lockstep through the link model (lock held): what was sent before this tick goes
+        through it at the time it was sent, what it held and has arrived by now comes out, and
+        the core steps on the frame (maybe one the link delayed) by the realtime rules."""
+        assert self._held is not None
+        tick, now = frame.answers_tick, frame.answers_stamp
+        self._await_lockstep_inputs(frame, tick)
+        # Before this tick: states answering an earlier tick, tasks in force by this frame.
+        before: list[_Sent] = []
+        later: list[_Sent] = []
+        for m in self._sent:
+            message = m[4]
+            if isinstance(message, RobotState):
+                (before if message.answered_tick < tick else later).append(m)
+            else:
+                (before if message.seq <= frame.task_seq else later).append(m)
+        self._sent = later
+        for at, kind, sender, _, message, source in sorted(before, key=lambda m: m[:4]):
+            if self._held.send(kind, sender, self.key, at, message):
+                self._deliver(kind, sender, message, at, source)
+        for kind, sender, _, message in self._held.due(now):
+            self._deliver(kind, sender, message, now, None)
+        frame = msgspec.structs.replace(frame, lockstep=False)
+        state, command = self.core.step(frame, *self.core.task_for(frame.task_seq))
+        return msgspec.structs.replace(state, sent_tick=tick, sent_stamp=now), command
+
+    def _deliver(
+        self, kind: str, sender: str, message: RobotState | Task, now: float, source: str | None
+    ) -> None:
+        """(lock held) A message the link model let through, to the core at `now`."""
+        if isinstance(message, RobotState):
+            why = self.core.hear(sender, message, now, source)
+            if why is not None:
+                self.state_inbox.reject_stale(self.keys.state(sender), why)
+        else:
+            self._take_task(self.keys.task, message, source)
+
+    def _await_lockstep_inputs(self, frame: SensorFrame, tick: int | None = None) -> None:
         """Lockstep barrier (lock held): the task the frame names and every expected robot's
-        state for the previous tick, so a run does not depend on message timing."""
+        state for the previous tick, so a run does not depend on message timing. Through the
+        link model (`tick`: the tick the frame arrives at) it waits for what was sent."""
         deadline = time.monotonic() + LOCKSTEP_WAIT_S
 
         def wait(done: object) -> bool:
@@ -325,21 +402,32 @@ class Agent:
             return True
 
         core = self.core
-        if frame.task_seq and not wait(
-            lambda: core.task is not None and core.task.seq >= frame.task_seq
-        ):
-            log.warning("lockstep tick %d: task %d never arrived", frame.tick, frame.task_seq)
-        if frame.tick > 0 and frame.expect and not wait(lambda: not core.missing(frame)):
-            log.warning(
-                "lockstep tick %d: no state from %s; going on without",
-                frame.tick,
-                core.missing(frame),
-            )
+        if tick is None:
+            tick = frame.tick
+
+            def task_in() -> bool:
+                return core.task is not None and core.task.seq >= frame.task_seq
+
+            def missing() -> list[str]:
+                return core.missing(frame)
+        else:
+
+            def task_in() -> bool:
+                return self._sent_task >= frame.task_seq
+
+            def missing() -> list[str]:
+                return [k for k in frame.expect if self._sent_ticks.get(k, -1) < tick - 1]
+
+        if frame.task_seq and not wait(task_in):
+            log.warning("lockstep tick %d: task %d never arrived", tick, frame.task_seq)
+        if tick > 0 and frame.expect and not wait(lambda: not missing()):
+            log.warning("lockstep tick %d: no state from %s; going on without", tick, missing())
 
     def close(self) -> None:
         log.info("%s", self.cost.summary())
-        if self.links is not None and self._delay is not None:
+        if self._delay is not None:
             self._delay.close()
+        if self.links is not None:
             log.info("link model at this end: %s", self.links.totals())
         self.hal.close()
         extra = [e for e in (self._state_pub, self._all_states) if e is not None]

@@ -382,12 +382,6 @@ def status_line(s: TaskStatus) -> str:
 
 def launch(options: UpOptions, sc: Scenario, host: dict[str, Any] | None = None) -> int:
     """`swarm up` on this host: its plan from `options` over the `host` file, run to the end."""
-    if sc.link != "off" and sc.clock == "lockstep":
-        raise ValueError(
-            "scenario: link: the link model runs in realtime processes and in the in-process "
-            "runner (swarm run, swarm experiment), not yet in lockstep processes; use --clock "
-            "realtime"
-        )
     launch_ = Launch(options, sc, host_plan(options, sc, host or {}))
     stop = threading.Event()
     bus.install_stop_handlers(stop)

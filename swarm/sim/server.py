@@ -23,8 +23,10 @@ import msgspec
 import zenoh
 
 from swarm.protocol import bus
+from swarm.protocol.link import Links, SimLink
 from swarm.protocol.messages import (
     MotorCommand,
+    SensorFrame,
     SupervisorAck,
     WorldCommand,
     encode,
@@ -35,6 +37,7 @@ from swarm.sim.latency import LatencyMeter
 from swarm.sim.lockstep import TickBarrier
 from swarm.sim.physics import WATCHDOG_S, World
 from swarm.sim.roster import Change, Join, Place, Remove, Restarted, Roster
+from swarm.sim.tick import LockstepFloor
 
 if TYPE_CHECKING:
     from swarm.sim.ros2_face import Ros2Face
@@ -90,11 +93,15 @@ class WorldServer:
         world: World,
         roster: Roster | None = None,
         options: ServeOptions | None = None,
+        links: Links | None = None,
     ) -> None:
         self.session, self.keys, self.world = session, keys, world
         self.roster = roster or Roster()
         self.options = options or ServeOptions()
         self.clock = self.options.clock
+        # The link model, lockstep: frames and motor commands through it here, in simulated time
+        # (in real time each robot's agent runs it at its end).
+        self.links = links if self.clock == "lockstep" else None
         self.barrier = TickBarrier(self.options.supervised)
         self.meter = LatencyMeter(min_robots=self.options.latency_min_robots)
         self.cmd_inbox = bus.Inbox(MotorCommand, "world")
@@ -234,7 +241,8 @@ class WorldServer:
             self._publishers[robot] = pub
         return pub
 
-    def _publish_frames(self, expect_from: set[str]) -> None:
+    def _publish_frames(self) -> None:
+        """Real time: every robot's frame of this tick (lockstep's are `LockstepFloor`'s)."""
         w = self.world
         with_scan = w.config.sensors.scan_due(w.time, self._last_scan_time)
         if with_scan:
@@ -242,17 +250,14 @@ class WorldServer:
         if self.face is not None:
             self.face.publish(w, with_scan)
             return
-        lockstep = self.clock == "lockstep"
-        frames = sensor_frames(
-            w,
-            with_scan=with_scan,
-            lockstep=lockstep,
-            expect_from=expect_from,
-            task_seq=self.barrier.task_seq if lockstep and self.barrier.supervised else 0,
-        )
+        self._send_frames(sensor_frames(w, with_scan=with_scan, lockstep=False, expect_from=set()))
+
+    def _send_frames(self, frames: dict[str, SensorFrame]) -> None:
         self._frames = {robot: encode(frame) for robot, frame in frames.items()}
         with self._cond:
-            self.meter.sent(w.tick, len(self._frames), len(w.robots), time.monotonic())
+            self.meter.sent(
+                self.world.tick, len(self._frames), len(self.world.robots), time.monotonic()
+            )
         for robot, payload in self._frames.items():
             self._publisher(robot).put(payload)
 
@@ -261,7 +266,9 @@ class WorldServer:
         (one that joins during the tick gets its first frame next tick)."""
         return set(self.world.robots) & set(self._frames)
 
-    def _publish_truth(self) -> None:
+    def _publish_truth(self, answered: set[str] | None = None) -> None:
+        """Ground truth of this tick; `answered` (lockstep through a link model): the robots
+        whose states of the previous tick the supervisor is to wait for."""
         if not self.options.publish_truth:
             return
         rejected = dict(
@@ -272,6 +279,10 @@ class WorldServer:
         truth = msgspec.structs.replace(
             self.world.truth(self.clock, rejected, self.dropped), epoch=self.epoch
         )
+        if self.links is not None and answered is not None:
+            truth = msgspec.structs.replace(
+                truth, answered=sorted(answered), link=self.links.totals()
+            )
         # lockstep: the supervisor must see every tick
         self.session.put(
             self.keys.truth, encode(truth), **bus.qos("truth", self.clock == "lockstep")
@@ -321,7 +332,7 @@ class WorldServer:
                     else:
                         self.world.set_command(robot, latest.cmd.v, latest.cmd.w)
                 self.world.step()
-            self._publish_frames(set())
+            self._publish_frames()
             self._publish_truth()
             next_tick += dt
             delay = next_tick - time.monotonic()
@@ -351,6 +362,7 @@ class WorldServer:
             )
             stop.wait(0.2)
         answered_last: set[str] = set()
+        floor = LockstepFloor(self.world, SimLink(self.links) if self.links else None)
         while not stop.is_set():
             self._process_events(batch_join=True)
             if not self.world.robots:
@@ -358,8 +370,9 @@ class WorldServer:
                 continue
             with self._cond:
                 barrier.open()
-            self._publish_frames(answered_last)
-            self._publish_truth()
+            task_seq = barrier.task_seq if barrier.supervised else 0
+            self._send_frames(floor.frames(answered_last, task_seq))
+            self._publish_truth(answered_last)
             deadline = time.monotonic() + timeout
             with self._cond:
                 while not stop.is_set() and not barrier.ready(self._awaited(), self.world.tick):
@@ -394,9 +407,19 @@ class WorldServer:
                 self.dropped.append(robot)
                 self._remove(robot, "dropped")
             with self._cond:
-                for robot in self.world.robots:
-                    latest = self.latest.get(robot)  # None: joined during this tick, stands
-                    v, w = (latest.cmd.v, latest.cmd.w) if latest is not None else (0.0, 0.0)
-                    self.world.set_command(robot, v, w)
                 answered_last = set(barrier.answered)
-                self.world.step()
+                floor.step(self._commands(answered_last))
+
+    def _commands(self, answered: set[str]) -> dict[str, tuple[float, float]]:
+        """Lockstep (lock held): each robot's command for this tick. Through a link model only
+        the answers of this tick go to the motors (the others keep theirs); without one every
+        robot's latest (none yet: it joined during this tick and stands)."""
+        out = {}
+        for robot in self.world.robots:
+            latest = self.latest.get(robot)
+            if self.links is not None:
+                if robot in answered and latest is not None:
+                    out[robot] = (latest.cmd.v, latest.cmd.w)
+            else:
+                out[robot] = (latest.cmd.v, latest.cmd.w) if latest is not None else (0.0, 0.0)
+        return out

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 from collections.abc import Collection, Mapping
 
+import msgspec
+
 from swarm.protocol.link import SimLink
 from swarm.protocol.messages import SensorFrame, encode
 from swarm.sim.floor import sensor_frames
@@ -49,16 +51,23 @@ class LockstepFloor:
             size = len(encode(frame)) if bandwidth else 0
             if link.send("sensors", "world", key, w.time, frame, size):
                 out[key] = frame
-        for kind, _, key, frame in link.due(w.time):
-            if (
-                kind == "sensors"
-                and key in w.robots
-                and (key not in out or out[key].tick < frame.tick)
-            ):
-                out[key] = frame
+        for kind, _, key, message in link.due(w.time):
+            if kind == "sensors" and key in w.robots:
+                if key not in out or out[key].tick < message.tick:
+                    out[key] = message
             elif kind == "command":
-                self._to_motors(key, *frame)
-        return out
+                self._to_motors(key, *message)
+        # Each reaches its robot now, whenever it was measured: the barrier's fields are now's.
+        return {
+            key: msgspec.structs.replace(
+                frame,
+                expect=frames[key].expect,
+                task_seq=task_seq,
+                arrives_tick=w.tick,
+                arrives_stamp=w.time,
+            )
+            for key, frame in out.items()
+        }
 
     def step(
         self, commands: Mapping[str, tuple[float, float]], stopped: Collection[str] = ()

@@ -57,6 +57,8 @@ class Supervisor:
         self._epoch: str | None = None  # the world process whose truth this run follows
         self._last_tick = -1
         self._history: dict[str, list[RobotState]] = {}  # last states per robot (lockstep)
+        self._world_link: dict[str, int] = {}  # the link model's counts at the world's end
+        self._final_link: list[dict[str, int]] | None = None  # every end's, at the verdict
         self._state_cond = threading.Condition(self._lock)
         self._status_seq = 0
         self._fresh = bus.FreshnessBook("RobotState")  # per robot, by its state's seq
@@ -99,6 +101,8 @@ class Supervisor:
                 )
                 return
             self._last_tick = truth.tick
+            if truth.link:
+                self._world_link = dict(truth.link)
         self._inbox.put(truth)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
@@ -148,12 +152,14 @@ class Supervisor:
                 return {k: s for k, s in self.states.items() if k in self.alive or not self.alive}
             want = truth.tick - 1
             robots = [r.key for r in truth.robots]
+            # Through a link model only the robots that answered the last tick sent a state of it.
+            awaited = robots if truth.answered is None else truth.answered
             deadline = time.monotonic() + 2.0
             while True:
                 missing = [
                     k
-                    for k in robots
-                    if not self._history.get(k) or self._history[k][-1].tick < want
+                    for k in awaited
+                    if not self._history.get(k) or self._history[k][-1].answered_tick < want
                 ]
                 remaining = deadline - time.monotonic()
                 if not missing or remaining <= 0 or want < 0:
@@ -162,7 +168,7 @@ class Supervisor:
             used = {}
             for k in robots:
                 for s in reversed(self._history.get(k, [])):
-                    if s.tick <= want:
+                    if s.answered_tick <= want:
                         used[k] = s
                         break
             return used
@@ -216,8 +222,12 @@ class Supervisor:
         return dict(total)
 
     def robots_link(self) -> list[dict[str, int]]:
-        """Every robot's link model counts at its end, from their newest states (totals)."""
-        return [state.link for state in self._newest_states() if state.link]
+        """The link model's counts at every end, totals: each robot's, from its newest state,
+        and (lockstep) the world's, from the newest truth."""
+        if self._final_link is not None:
+            return self._final_link
+        ends = [state.link for state in self._newest_states() if state.link]
+        return ends + ([self._world_link] if self._world_link else [])
 
     def _newest_states(self) -> list[RobotState]:
         with self._lock:
@@ -298,7 +308,12 @@ class Supervisor:
                     self.core.apply_control(item)
                 elif item is not None:
                     self._clock = item.clock
-                    self.core.judge(item, self._states_for(item))
+                    used = self._states_for(item)
+                    self.core.judge(item, used)
+                    if self.core.done.is_set() and self._final_link is None:
+                        # The counts as the verdict saw them, not those of the ticks after it.
+                        ends = [s.link for s in used.values() if s.link]
+                        self._final_link = ends + ([dict(item.link)] if item.link else [])
                     if item.clock == "lockstep":
                         self._ack(item.tick)
                 wall = time.monotonic()
