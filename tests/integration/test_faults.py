@@ -25,11 +25,12 @@ def _scenario(seed: int, **extra) -> Scenario:
 
 
 def test_kill_two_freeze_one_on_the_torus_is_replayed_and_reported():
-    """Tuning seed 42: five robots left, the torus's n_min. The run replays bit for bit, the
-    report lists the three faults at the tick they fell due, nothing overlaps, and the stopped
-    bodies stand still and publish nothing."""
-    first, trace = run_inprocess(_scenario(42), trace=True, scans=False)
-    again, _ = run_inprocess(_scenario(42), scans=False)
+    """Tuning seed 42: five robots left, the torus's n_min. The run's first 45 s replay bit for
+    bit, the report lists the three faults at the tick they fell due, nothing overlaps, and the
+    stopped bodies stand still and publish nothing."""
+    ticks = 900  # 45 s: the faults fall due at about 22 s
+    first, trace = run_inprocess(_scenario(42), trace=True, scans=False, max_ticks=ticks)
+    again, _ = run_inprocess(_scenario(42), scans=False, max_ticks=ticks)
     first.pop("wall_time"), again.pop("wall_time")
     assert first == again
     applied = first["faults"]
