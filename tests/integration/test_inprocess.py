@@ -1,5 +1,6 @@
 """The in-process runner drives the same agent, world and supervisor code as a multi-process
-lockstep run: one seed gives the same trajectory, tick for tick, either way."""
+lockstep run: one seed gives the same trajectory, tick for tick, either way, with or without a
+link model."""
 
 import json
 import sys
@@ -27,21 +28,31 @@ COMPARED = (
 )
 
 
-@pytest.mark.timeout(180)
-def test_inprocess_and_multiprocess_lockstep_give_the_same_trajectory(procs, tmp_path):
+@pytest.mark.timeout(240)
+@pytest.mark.parametrize("link", ["off", "wifi-lab"])
+def test_inprocess_and_multiprocess_lockstep_give_the_same_trajectory(procs, tmp_path, link):
+    """Also through a link model: the world server runs it for frames and commands, each robot
+    for the states and tasks sent to it, all in simulated time, and the in-process runner for
+    everything; the same fates give the very trajectory, tick for tick."""
     sc = Scenario(
-        robots=4, object="torus", trajectory="sinusoidal", seed=3, duration=50.0, clock="lockstep"
+        robots=4,
+        object="torus",
+        trajectory="sinusoidal",
+        seed=3,
+        duration=50.0,
+        clock="lockstep",
+        link=link,
     )
     report, trace = tmp_path / "mp-report.json", tmp_path / "mp-trace.json"
     up = procs.start(
         "up",
         "up",
         *("--robots", "4", "--object", "torus", "--trajectory", "sinusoidal", "--seed", "3"),
-        *("--duration", "50", "--clock", "lockstep", "--no-dashboard"),
+        *("--duration", "50", "--clock", "lockstep", "--link", link, "--no-dashboard"),
         *("--port", str(free_port()), "--runs-dir", str(tmp_path / "runs")),
         *("--report", str(report), "--trace", str(trace)),
     )
-    up.wait(timeout=150)
+    up.wait(timeout=200)
     assert report.exists(), procs.log("up")
     multi = json.loads(report.read_text())
     multi_trace = json.loads(trace.read_text())
@@ -53,6 +64,16 @@ def test_inprocess_and_multiprocess_lockstep_give_the_same_trajectory(procs, tmp
     assert single_trace is not None and len(single_trace) == len(multi_trace) > 900
     for i, (a, b) in enumerate(zip(single_trace, multi_trace, strict=True)):
         assert a == b, f"tick {i} differs:\n in-process    {a}\n multi-process {b}"
+    if link == "off":
+        return
+    # The same fates: the frames' counts exactly. A robot counts a state when it comes in (the
+    # tick after it was sent) and reports its counts in its own state, which lags further when a
+    # frame did not reach it: at the verdict theirs lag the in-process runner's by a few ticks.
+    counts, multi_counts = single["link"]["counts"], multi["link"]["counts"]
+    assert multi_counts["sensors"] == counts["sensors"] and counts["sensors"]["lost"] > 0
+    for kind, slack in (("state", 3 * 4 * 3), ("command", 3 * 4)):  # three ticks' worth
+        for name in ("sent", "delivered"):
+            assert 0 <= counts[kind][name] - multi_counts[kind][name] <= slack, kind
 
 
 def test_inprocess_runs_are_reproducible_and_seeded():

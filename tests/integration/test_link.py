@@ -1,13 +1,13 @@
 """The link model in the runners: the in-process runner replays it by the seed and counts what it
 did per kind; realtime `swarm up` runs it at every robot's receiving end and its report adds up
-the robots' counts; lockstep processes run it as the in-process runner does."""
+the robots' counts. Lockstep processes run it as the in-process runner does
+(tests/integration/test_inprocess.py)."""
 
 import math
 
 import pytest
 
 from swarm.run.inprocess import run_inprocess
-from swarm.run.processes import free_port
 from swarm.scenario.config import Scenario
 
 LOSSY = {"state": {"loss": 0.2, "delay_ms": 60.0, "jitter_ms": 20.0}, "sensors": {"loss": 0.05}}
@@ -57,50 +57,3 @@ def test_swarm_up_runs_the_link_at_every_robots_end_and_reports_it(tmp_path):
         link["counts"]["sensors"]["lost"], link["counts"]["sensors"]["sent"], 0.005
     )
     assert link["counts"]["command"]["lost"] == 0
-
-
-@pytest.mark.timeout(240)
-def test_lockstep_processes_run_the_link_as_the_in_process_runner_does(procs, tmp_path):
-    """The world server runs the model for frames and commands, each robot for the states and
-    tasks sent to it, all in simulated time: the very trajectory, tick for tick, and the same
-    fates, of the in-process runner's one model of the whole run."""
-    import json
-
-    from tests.integration.test_inprocess import COMPARED
-
-    sc = Scenario(
-        robots=4,
-        object="torus",
-        trajectory="sinusoidal",
-        seed=3,
-        duration=50.0,
-        clock="lockstep",
-        link="wifi-lab",
-    )
-    report, trace = tmp_path / "mp-report.json", tmp_path / "mp-trace.json"
-    up = procs.start(
-        "up",
-        "up",
-        *("--robots", "4", "--object", "torus", "--trajectory", "sinusoidal", "--seed", "3"),
-        *("--duration", "50", "--clock", "lockstep", "--link", "wifi-lab", "--no-dashboard"),
-        *("--port", str(free_port()), "--runs-dir", str(tmp_path / "runs")),
-        *("--report", str(report), "--trace", str(trace)),
-    )
-    up.wait(timeout=200)
-    assert report.exists(), procs.log("up")
-    multi = json.loads(report.read_text())
-    single, single_trace = run_inprocess(sc, trace=True)
-    assert multi["t_all_transport"] is not None, "the run must reach TRANSPORT to compare it"
-    assert {k: single[k] for k in COMPARED} == {k: multi[k] for k in COMPARED}
-    multi_trace = json.loads(trace.read_text())
-    assert single_trace is not None and len(single_trace) == len(multi_trace) > 900
-    for i, (a, b) in enumerate(zip(single_trace, multi_trace, strict=True)):
-        assert a == b, f"tick {i} differs:\n in-process    {a}\n multi-process {b}"
-    # The same fates: the frames' counts exactly. A robot counts a state when it comes in (the
-    # tick after it was sent) and reports its counts in its own state, which lags further when a
-    # frame did not reach it: at the verdict theirs lag the in-process runner's by a few ticks.
-    counts, multi_counts = single["link"]["counts"], multi["link"]["counts"]
-    assert multi_counts["sensors"] == counts["sensors"] and counts["sensors"]["lost"] > 0
-    for kind, slack in (("state", 3 * 4 * 3), ("command", 3 * 4)):  # three ticks' worth
-        for name in ("sent", "delivered"):
-            assert 0 <= counts[kind][name] - multi_counts[kind][name] <= slack, kind
