@@ -95,7 +95,7 @@ class Agent:
         # the barrier has seen sent.
         self._sent: list[_Sent] = []
         self._sent_ticks: dict[str, int] = {}  # each robot's newest answered tick
-        self._sent_seqs: dict[str, int] = {}
+        self._sent_seqs: dict[tuple[str, str | None], int] = {}  # by robot and publisher
         self._sent_task = 0
         self._arrived: queue.Queue[SensorFrame] = queue.Queue()  # frames through the link
         # Neighbour discovery by cells (Scenario.state_cells): subscribe to the 3 x 3 cells around
@@ -144,8 +144,9 @@ class Agent:
         source = bus.source_of(sample)
         if self._held is not None:
             with self._cond:
-                if state.seq > self._sent_seqs.get(robot, -1):  # not a second copy (cells)
-                    self._sent_seqs[robot] = state.seq
+                # Not a second copy (cells); a restarted robot's publisher counts afresh.
+                if state.seq > self._sent_seqs.get((robot, source), -1):
+                    self._sent_seqs[(robot, source)] = state.seq
                     self._sent_ticks[robot] = state.answered_tick
                     at = state.stamp if state.sent_stamp is None else state.sent_stamp
                     self._sent.append((at, "state", robot, state.seq, state, source))
@@ -368,16 +369,16 @@ class Agent:
                 (before if message.seq <= frame.task_seq else later).append(m)
         self._sent = later
         for at, kind, sender, _, message, source in sorted(before, key=lambda m: m[:4]):
-            if self._held.send(kind, sender, self.key, at, message):
-                self._deliver(kind, sender, message, at, source)
-        for kind, sender, _, message in self._held.due(now):
-            self._deliver(kind, sender, message, now, None)
+            if self._held.send(kind, sender, self.key, at, (message, source)):
+                self._deliver(sender, message, at, source)
+        for _, sender, _, (message, source) in self._held.due(now):
+            self._deliver(sender, message, now, source)
         frame = msgspec.structs.replace(frame, lockstep=False)
         state, command = self.core.step(frame, *self.core.task_for(frame.task_seq))
         return msgspec.structs.replace(state, sent_tick=tick, sent_stamp=now), command
 
     def _deliver(
-        self, kind: str, sender: str, message: RobotState | Task, now: float, source: str | None
+        self, sender: str, message: RobotState | Task, now: float, source: str | None
     ) -> None:
         """(lock held) A message the link model let through, to the core at `now`."""
         if isinstance(message, RobotState):

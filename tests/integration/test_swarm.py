@@ -144,8 +144,11 @@ def test_late_robot_gets_the_task_in_realtime(swarm):
 
 
 def test_trajectory_change_and_abort(swarm):
-    run = swarm(object="torus", robots=5, trajectory="waypoint", goal=[3.0, 0.0], **LOCKSTEP)
-    run.start(5)
+    # Seven robots: the turn comes at whatever simulated time this process sees TRANSPORT, and
+    # five (the torus's n_min) let the torus out of the turn in some runs, which is not what this
+    # test is about.
+    run = swarm(object="torus", robots=7, trajectory="waypoint", goal=[3.0, 0.0], **LOCKSTEP)
+    run.start(7)
     run.wait_phase({"transport"}, 200)
     # A new goal far enough that the abort lands on the way there, however late this process
     # sees the object turn (lockstep runs many times faster than real time).
