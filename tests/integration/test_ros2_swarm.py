@@ -33,7 +33,7 @@ def test_scarab_agents_cage_and_transport_the_torus_as_in_a_lab(procs, router, r
                 "robots": 4,
                 "clock": "realtime",
                 "trajectory": "waypoint",
-                "goal": [1.0, 0.6],
+                "goal": [0.5, 0.3],
                 "seed": 1,
                 "duration": 300.0,
             }

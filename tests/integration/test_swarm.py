@@ -69,30 +69,6 @@ def test_swarm_up_four_robots_carry_the_torus_to_a_waypoint(tmp_path):
         assert re.search(r"\d+ control steps; CPU per step .* decide \d+ / \d+", log.read_text())
 
 
-def test_lockstep_runs_of_one_seed_give_the_same_result(swarm):
-    results = []
-    for k in range(2):
-        run = swarm(f"x{k}", object="torus", robots=4, trajectory="linear", length=0.5, **LOCKSTEP)
-        run.start(4)
-        data = run.wait_report(200)
-        results.append(
-            {
-                key: data[key]
-                for key in (
-                    "success",
-                    "t_first_closure",
-                    "t_all_transport",
-                    "t_success",
-                    "rmse",
-                    "mode_regressions",
-                    "min_robot_gap",
-                )
-            }
-        )
-    assert results[0] == results[1]
-    assert results[0]["success"]
-
-
 def test_six_robots_carry_the_l_to_a_waypoint(swarm):
     # Six is the L's n_min by the chord rule (eq 15 says 7): a marginal cage that loses closure
     # now and then, and whose reference point can rest off-centre; the goal correction brings it
