@@ -232,7 +232,9 @@ class Judge:
             nearest = min(
                 (math.hypot(x - obj[0], y - obj[1]) for x, y in running), default=math.inf
             )
-            if nearest > 2 * self.cage.radius + LOST_MARGIN:
+            # No running robot heard (a router restart drops every token at once): nobody to
+            # have lost it, and nothing to judge the cage by until they are heard again.
+            if running and nearest > 2 * self.cage.radius + LOST_MARGIN:
                 m.lost = True
                 return Verdict(
                     "failure",

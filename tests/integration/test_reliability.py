@@ -198,7 +198,8 @@ def test_realtime_faults_hung_robot_router_restart_and_dashboard(swarm, procs, r
     assert resumed_after <= 2.0, resumed_after
 
     data = run.wait_report(300)
-    assert data["success"] and data["overlaps"] == 0, data
+    keys = ("reason", "overlaps", "escapes", "mode_regressions", "sim_time")
+    assert data["success"] and data["overlaps"] == 0, {k: data.get(k) for k in keys}
     world_log = procs.log(f"world-{run.run}")
     assert "r00 left" not in world_log and "r01 left" not in world_log  # bodies kept
     for name in (f"supervisor-{run.run}", f"world-{run.run}", "agent-r00"):

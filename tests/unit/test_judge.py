@@ -167,6 +167,16 @@ def test_a_cage_behind_schedule_has_not_lost_the_object_and_one_left_behind_has(
     assert judge.metrics.lost
 
 
+def test_a_supervisor_that_hears_no_robot_does_not_call_the_object_lost():
+    """A router restart drops every robot's token at once: for a tick or more the supervisor
+    knows no running robot. That is no cage that has left its object."""
+    line = Trajectory(kind="linear", speed=0.1, length=10.0, origin=(0.0, 0.0), t0=0.0)
+    T = int(Mode.TRANSPORT)
+    judge = Judge(CAGE, 0.05, 600.0)
+    truth, _ = floor(20.0, (0.0, 0.0), ring(6, (3.0, 0.0)), [T] * 6)
+    assert judge.judge(truth, {}, line, 20.0) is None and not judge.metrics.lost
+
+
 def test_an_unknown_escape_verdict_is_refused():
     with pytest.raises(ValueError, match="escape_verdict must be one of failure, count"):
         Judge(CAGE, 0.05, 600.0, escape_verdict="ignore")
