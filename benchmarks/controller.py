@@ -1,7 +1,7 @@
 """Cost of one control step per robot vs the number of neighbours.
 
     python -m benchmarks.controller                  # this checkout
-    python -m benchmarks.controller --against REV    # beside swarm/control/ of commit REV
+    python -m benchmarks.controller --against REV    # beside the controller of commit REV
 
 Prints a table; numbers are medians over repeated runs on this machine (no assertions anywhere).
 With `--against`, both versions are timed in turns in one process, so the ratio holds even
@@ -19,19 +19,21 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from types import ModuleType
+from types import SimpleNamespace
 
 import numpy as np
 
-from swarm import control as behaviors
+from swarm import behaviors as step_module
+from swarm import control
 from swarm.scenario.shapes import torus
 
 ROOT = Path(__file__).resolve().parents[1]
+NOW = SimpleNamespace(**{**vars(control), **vars(step_module)})  # the controller of this checkout
 
 
 def neighbours_on_ring(
-    m: int, radius: float, rng: np.random.Generator, b: ModuleType = behaviors, close: bool = False
-) -> behaviors.NeighbourStates:
+    m: int, radius: float, rng: np.random.Generator, b: SimpleNamespace = NOW, close: bool = False
+) -> object:
     a = np.sort(rng.uniform(0.2, 2 * math.pi - 0.2, m))
     r = radius + rng.uniform(0.0, 1.5, m)
     rows = [
@@ -43,7 +45,7 @@ def neighbours_on_ring(
     return b.NeighbourStates.from_rows(rows)
 
 
-def stepper(m: int, b: ModuleType = behaviors, close: bool = False) -> Callable[[], object]:
+def stepper(m: int, b: SimpleNamespace = NOW, close: bool = False) -> Callable[[], object]:
     """One `CagingController.step` with m neighbours on the torus's ring, in SURROUND."""
     params = b.ControllerParams(sensing_radius=10.0)  # every neighbour enters the sums
     t = torus()
@@ -73,9 +75,10 @@ def time_step(m: int, repeats: int = 7, inner: int = 400) -> float:
     return time_steps([stepper(m)], repeats, inner)[0]
 
 
-def behaviors_at(rev: str) -> ModuleType:
-    """The controller as it was at commit `rev`, imported under another name: swarm/behaviors.py
-    before the layout by concern, the package swarm/control/ after it."""
+def behaviors_at(rev: str) -> SimpleNamespace:
+    """The controller as it was at commit `rev`, imported under other names. Three layouts have
+    held it: swarm/behaviors.py alone; the package swarm/control/ (with `controller.py`); and
+    swarm/control/ for the equations beside swarm/behaviors.py for the step."""
 
     def show(path: str) -> str | None:
         done = subprocess.run(
@@ -83,25 +86,36 @@ def behaviors_at(rev: str) -> ModuleType:
         )
         return done.stdout if done.returncode == 0 else None
 
+    def rename(text: str) -> str:
+        return text.replace("swarm.control", "then_swarm.control").replace(
+            "swarm.behaviors", "then_swarm.behaviors"
+        )
+
     tmp = Path(tempfile.mkdtemp())
+    package = tmp / "then_swarm"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
     single = show("swarm/behaviors.py")
     if single is not None:
-        (tmp / "behaviors_then.py").write_text(single)
-    else:
-        package = tmp / "behaviors_then"
-        package.mkdir()
-        listing = subprocess.run(
-            ["git", "-C", str(ROOT), "ls-tree", "--name-only", f"{rev}:swarm/control"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.split()
+        (package / "behaviors.py").write_text(rename(single))
+    listing = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-tree", "--name-only", f"{rev}:swarm/control"],
+        capture_output=True,
+        text=True,
+    ).stdout.split()
+    if listing:
+        (package / "control").mkdir()
         for name in listing:
-            text = show(f"swarm/control/{name}") or ""
-            (package / name).write_text(text.replace("swarm.control", "behaviors_then"))
+            (package / "control" / name).write_text(rename(show(f"swarm/control/{name}") or ""))
     sys.path.insert(0, str(tmp))
     try:
-        return importlib.import_module("behaviors_then")
+        if not listing:
+            return SimpleNamespace(**vars(importlib.import_module("then_swarm.behaviors")))
+        control = importlib.import_module("then_swarm.control")
+        names = dict(vars(control))
+        step = "then_swarm.behaviors" if single is not None else "then_swarm.control.controller"
+        names.update(vars(importlib.import_module(step)))
+        return SimpleNamespace(**names)
     finally:
         sys.path.remove(str(tmp))
 
@@ -116,7 +130,7 @@ def main() -> None:
         print(f"| neighbours | {args.against} (µs) | now (µs) | now / then |")
         print("|---|---:|---:|---:|")
         for m, close in cases:
-            old, new = time_steps([stepper(m, then, close), stepper(m, behaviors, close)])
+            old, new = time_steps([stepper(m, then, close), stepper(m, NOW, close)])
             label = f"{m}{', close' if close else ''}"
             print(f"| {label} | {old * 1e6:.1f} | {new * 1e6:.1f} | {new / old:.2f} |")
         return

@@ -31,7 +31,7 @@ print(json.dumps({"ms": 1e3 * (time.perf_counter() - t0),
                   "scipy": "scipy" in sys.modules}))
 """
 AGENT_MODULES = {
-    "new": ["swarm.cli", "swarm.robot.agent", "swarm.hal.simulated"],
+    "new": ["swarm.cli", "swarm.agent", "swarm.hal.simulated"],
     "old": ["swarm.cli", "swarm.agent", "swarm.hal.simulated"],  # before the layout by concern
 }
 

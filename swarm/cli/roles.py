@@ -36,7 +36,7 @@ def _router(args: argparse.Namespace) -> int:
 def _world(args: argparse.Namespace) -> int:
     from swarm.sim.floor import build_world
     from swarm.sim.roster import Roster
-    from swarm.sim.server import ServeOptions, WorldServer
+    from swarm.world_server import ServeOptions, WorldServer
 
     configure("world", level=args.log_level)
     sc = scenario_from(args)
@@ -105,8 +105,8 @@ def _tracker(args: argparse.Namespace) -> int:
 def _links(sc: Scenario) -> Links | None:
     """The scenario's link model for one process (None: off); every process draws each
     channel's fate from the same named stream of the run's seed."""
+    from swarm.agent_core import STALE_PERIODS
     from swarm.protocol.link import Links
-    from swarm.robot.core import STALE_PERIODS
     from swarm.scenario.streams import Streams
 
     if sc.link == "off":
@@ -115,7 +115,7 @@ def _links(sc: Scenario) -> Links | None:
 
 
 def _agent(args: argparse.Namespace) -> int:
-    from swarm.robot.agent import Agent
+    from swarm.agent import Agent
     from swarm.scenario.config import Scenario
 
     key = args.key or uuid.uuid4().hex[:10]
@@ -148,8 +148,8 @@ def _agent(args: argparse.Namespace) -> int:
 
 
 def _supervisor(args: argparse.Namespace) -> int:
+    from swarm.agent_core import STALE_PERIODS
     from swarm.protocol.link import link_report
-    from swarm.robot.core import STALE_PERIODS
     from swarm.supervisor.node import Supervisor
     from swarm.supervisor.report import write_report, write_trace
     from swarm.supervisor.setup import supervisor_setup

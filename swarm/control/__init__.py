@@ -1,4 +1,4 @@
-"""The robot's caging controller (Fink, Michael & Kumar, RSS 2007), as pure numerics: numpy in,
+"""The caging controller's equations (Fink, Michael & Kumar, RSS 2007), as pure numerics: numpy in,
 numpy out, no I/O.
 
 Equation numbers refer to the paper; the readings of its ambiguous spots are marked [A#] as in
@@ -11,7 +11,6 @@ lengths are metres unless a docstring says "units" (the interaction length unit)
 - `cage`: the caging radius and the team sizes (eqs 3, 15, 16).
 - `fields`: the vector fields and the control law (eqs 4-14), the contact guard, the unicycle map.
 - `quorum`: adjacency, quorum and closure (eqs 17-22).
-- `controller`: one robot's step (`CagingController`).
 - `reference`: the robot's own reference on the broadcast path (`LocalReference`).
 - `trajectory`: the broadcast paths and the reference c(t) on them.
 """
@@ -25,7 +24,6 @@ from swarm.control.cage import (
     n_min_sensing,
     n_ring_quorum,
 )
-from swarm.control.controller import CagingController, Decision, NeighbourStates
 from swarm.control.fields import (
     contact_guard,
     control_velocity,
@@ -74,12 +72,9 @@ from swarm.control.quorum import (
 __all__ = [
     "REGRESSION_CAUSES",
     "Cage",
-    "CagingController",
     "ControllerParams",
-    "Decision",
     "Mode",
     "ModeState",
-    "NeighbourStates",
     "adjacent_agents",
     "adjacent_from_offsets",
     "cage_radius",

@@ -143,7 +143,7 @@ class ControllerParams:
     # (swarm/protocol/link.py): each neighbour's published point P advanced by its published
     # velocity over the state's age (`neighbour_extrapolate`), and the age past which a
     # neighbour is dropped (`neighbour_max_age`, s; None: STALE_PERIODS control periods,
-    # swarm/robot/core.py, docs/CONTROLLER.md trap 6).
+    # swarm/agent_core.py, docs/CONTROLLER.md trap 6).
     neighbour_extrapolate: bool = False
     neighbour_max_age: float | None = None
     # Deviation (named, off by default): a neighbour no longer heard (its token gone, or its

@@ -5,7 +5,7 @@ the same order, so one seed gives the same trajectory either way
 (tests/integration/test_inprocess.py), at a fraction of the cost. Experiment batches use it; live
 runs stay multi-process.
 
-The order of one tick k, as in the world server's lockstep loop (swarm/sim/server.py):
+The order of one tick k, as in the world server's lockstep loop (swarm/world_server.py):
   1. the world's frames for tick k (each names the task in force: the one after judging k − 1);
   2. the supervisor judges the truth of tick k by the robots' states of tick k − 1;
   3. every robot steps on its frame, with neighbours' states of tick k − 1;
@@ -32,6 +32,7 @@ from typing import Any
 
 import msgspec
 
+from swarm.agent_core import STALE_PERIODS, AgentCore
 from swarm.control.modes import Mode
 from swarm.protocol import bus
 from swarm.protocol.link import Links, SimLink
@@ -42,7 +43,6 @@ from swarm.protocol.messages import (
     Task,
     encode,
 )
-from swarm.robot.core import STALE_PERIODS, AgentCore
 from swarm.scenario.config import Scenario
 from swarm.scenario.faults import FaultSchedule
 from swarm.scenario.streams import Streams

@@ -27,7 +27,7 @@ from swarm.scenario.shapes import NAMED, ObjectShape, polygon
 EXPECT_RADIUS = 3.5  # lockstep barrier: robots within this distance (m, truth) are waited for
 # Neighbour cells are wider than the radius that must be heard by this much, more than a robot
 # moves in one control period (0.3 m/s x dt <= 1 s), so the 3 x 3 cells around the cell a robot
-# subscribed for last period still hold everyone it must hear this period (swarm/robot/agent.py).
+# subscribed for last period still hold everyone it must hear this period (swarm/agent.py).
 CELL_MARGIN = 0.5
 # E1 starts: robots 2(r + l) + START_GAP m apart (axle to axle) in the start annulus.
 START_GAP = 0.1

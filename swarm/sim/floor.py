@@ -1,6 +1,6 @@
 """The floor a scenario makes and what each robot senses of it, without I/O: the world with its
 object placed, the robots' start poses, the displays' description and every robot's sensor frame
-of a tick. The world server (`swarm/sim/server.py`) and the in-process runner both use them."""
+of a tick. The world server (`swarm/world_server.py`) and the in-process runner both use them."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 has answered it (its command for tick k) and, with a supervisor, the supervisor has acked judging
 tick k (`SupervisorAck` in swarm/protocol/messages.py).
 
-A pure core of the world server (swarm/sim/server.py), which feeds it from the bus's threads
+A pure core of the world server (swarm/world_server.py), which feeds it from the bus's threads
 under its own lock and waits on it with a timeout.
 """
 

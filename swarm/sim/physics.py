@@ -1,13 +1,12 @@
 """The simulated lab floor: pymunk physics of SCARAB robots and an object, and what their sensors
 read of it (the sensor models themselves are swarm/sim/sensors.py).
 
-No I/O: `swarm/sim/server.py` serves this over Zenoh, and tests or an in-process runner can drive it
-directly. Top-down, no gravity. A robot is an 8 kg disc (the 0.30 m fender) pulled by a kinematic
-control body through force- and torque-capped joints, so it tracks (v, ω) like a differential
-drive and stalls against a load heavier than its ≈ 55 N of traction. The object slides on the
-floor with Coulomb friction μ m g (a pivot and a gear joint to the static body, force-capped:
-pymunk has no ground friction in a top-down world).
-"""
+No I/O: `swarm/world_server.py` serves this over Zenoh, and tests or an in-process runner can
+drive it directly. Top-down, no gravity. A robot is an 8 kg disc (the 0.30 m fender) pulled by a
+kinematic control body through force- and torque-capped joints, so it tracks (v, ω) like a
+differential drive and stalls against a load heavier than its ≈ 55 N of traction. The object
+slides on the floor with Coulomb friction μ m g (a pivot and a gear joint to the static body,
+force-capped: pymunk has no ground friction in a top-down world)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Who is on the floor: joins, departures after a grace period, placements and spawn poses.
 
-A pure core of the world server (swarm/sim/server.py). The bus delivers membership events from
+A pure core of the world server (swarm/world_server.py). The bus delivers membership events from
 its own threads (liveliness tokens coming and going, the launcher's and dashboard's
 `WorldCommand`s); the server's loop asks the roster what they mean for the floor and applies the
 answer, so the rules are tested without Zenoh (tests/unit/test_roster.py).

@@ -1,5 +1,5 @@
 """The world's half of one lockstep tick, written once: the world server's lockstep loop
-(swarm/sim/server.py) and the in-process runner (swarm/run/inprocess.py) both drive it.
+(swarm/world_server.py) and the in-process runner (swarm/run/inprocess.py) both drive it.
 
 A tick k is `frames` (every robot's sensor frame of tick k, those that reach their robots now),
 then the robots' answers, then `step` (their commands to the motors, the world steps to k + 1).

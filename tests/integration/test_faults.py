@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from swarm.robot.core import STALE_PERIODS
+from swarm.agent_core import STALE_PERIODS
 from swarm.run import inprocess
 from swarm.run.inprocess import run_inprocess
 from swarm.scenario.config import Scenario

@@ -1,12 +1,12 @@
-"""The agent core's view of its neighbours (swarm/robot/core.py): stale states dropped after
+"""The agent core's view of its neighbours (swarm/agent_core.py): stale states dropped after
 their age limit, and with `neighbour_extrapolate` each advanced by its velocity over its age."""
 
 import numpy as np
 import pytest
 
+from swarm.agent_core import STALE_PERIODS, AgentCore
 from swarm.control.params import ControllerParams
 from swarm.protocol.messages import Odometry, Pose2D, Power, RobotState, SensorFrame
-from swarm.robot.core import STALE_PERIODS, AgentCore
 
 DT = 0.05
 

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm import control as b
+from swarm import control
+from swarm.behaviors import CagingController, NeighbourStates
 from swarm.control.cage import Cage
-from swarm.control.controller import CagingController, NeighbourStates
 from swarm.control.modes import Mode
 from swarm.control.params import ControllerParams
 from swarm.scenario.shapes import l_shape, torus
@@ -28,13 +28,13 @@ def tube_cage(params: ControllerParams = P) -> Cage:
 
 def test_tube_geometry():
     t = torus()
-    r_cage = b.cage_radius(t.d_max, 0.15, 0.05, 0.08)
+    r_cage = control.cage_radius(t.d_max, 0.15, 0.05, 0.08)
     assert r_cage == pytest.approx(0.58, abs=0.005)
     assert 2 * math.pi * r_cage / (2 * 0.15 + t.d_min) == pytest.approx(4.05, abs=0.02)
-    assert b.n_min_eq15(r_cage, 0.15, t.d_min) == 5
-    assert b.n_min_chord(r_cage, 0.15, t.d_min) == 4  # [A7]: the hardware caged it with four
+    assert control.n_min_eq15(r_cage, 0.15, t.d_min) == 5
+    assert control.n_min_chord(r_cage, 0.15, t.d_min) == 4  # [A7]: the hardware caged it with four
     assert math.pi * r_cage / 0.15 == pytest.approx(12.15, abs=0.05)
-    assert b.n_max(r_cage, 0.15) == 12
+    assert control.n_max(r_cage, 0.15) == 12
 
 
 def test_l_geometry():
@@ -59,7 +59,7 @@ def test_enclosing_radius_rule():
 
 
 def test_isolated_modulation_is_one_over_one_plus_e():
-    f, g = b.modulation(np.array([1.0, 0.0]), np.zeros((0, 2)), np.zeros(2), 0.58, P)
+    f, g = control.modulation(np.array([1.0, 0.0]), np.zeros((0, 2)), np.zeros(2), 0.58, P)
     assert f == pytest.approx(0.2689, abs=1e-4)
     assert g == pytest.approx(0.2689, abs=1e-4)
 
@@ -74,14 +74,14 @@ def test_grad_phi_matches_finite_differences(rule):
         q = c + rng.uniform(-3, 3, 2)
         if rule == "origin" and np.hypot(*q) > 4.5:
             continue
-        grad = b.grad_navigation(q, c, 0.58, 5.0, rule)
+        grad = control.grad_navigation(q, c, 0.58, 5.0, rule)
         if np.hypot(*grad) < 1e-4:
             continue  # on the curve the gradient vanishes; relative error is meaningless there
         fd = np.array(
             [
                 (
-                    b.navigation_function(q + h * e, c, 0.58, 5.0, rule)
-                    - b.navigation_function(q - h * e, c, 0.58, 5.0, rule)
+                    control.navigation_function(q + h * e, c, 0.58, 5.0, rule)
+                    - control.navigation_function(q - h * e, c, 0.58, 5.0, rule)
                 )
                 / (2 * h)
                 for e in np.eye(2)
@@ -96,7 +96,7 @@ def test_rotational_field_orbits_counter_clockwise():
     c = np.array([1.0, 2.0])
     for angle in np.linspace(0, 2 * math.pi, 8, endpoint=False):
         rel = np.array([math.cos(angle), math.sin(angle)])
-        motion = -b.curl_stream(c + rel, c)
+        motion = -control.curl_stream(c + rel, c)
         assert rel[0] * motion[1] - rel[1] * motion[0] > 0  # z of rel × motion: CCW
         assert np.hypot(*motion) == pytest.approx(2.0)
 
@@ -108,8 +108,8 @@ def test_curl_is_tangent_to_level_sets_of_phi(x, y, cx, cy, r_cage):
     q = np.array([x, y])
     if np.hypot(*(q - c)) > 4.9:
         return
-    grad = b.grad_navigation(q, c, r_cage, 5.0)
-    curl = b.curl_stream(q, c)
+    grad = control.grad_navigation(q, c, r_cage, 5.0)
+    curl = control.curl_stream(q, c)
     assert abs(grad @ curl) <= 1e-9 * (1 + np.hypot(*grad) * np.hypot(*curl))
 
 
@@ -122,11 +122,11 @@ def test_curl_is_tangent_to_level_sets_of_phi(x, y, cx, cy, r_cage):
 def test_modulation_stays_in_unit_interval_and_u_is_finite(nbrs, x, y):
     q = np.array([x, y])
     nb = np.array(nbrs, dtype=float).reshape(-1, 2)
-    f, g = b.modulation(q, nb, np.zeros(2), 0.58, P)
+    f, g = control.modulation(q, nb, np.zeros(2), 0.58, P)
     assert 0.0 <= f <= 1.0 and 0.0 <= g <= 1.0
-    u = b.control_velocity(q, nb, np.zeros(2), 0.58, 50.0, P)
+    u = control.control_velocity(q, nb, np.zeros(2), 0.58, 50.0, P)
     assert np.all(np.isfinite(u))
-    v, w = b.unicycle_command(u, 0.3, P.offset, P.v_max, P.w_max)
+    v, w = control.unicycle_command(u, 0.3, P.offset, P.v_max, P.w_max)
     assert abs(v) <= P.v_max + 1e-12 and abs(w) <= P.w_max + 1e-12
 
 
@@ -134,16 +134,16 @@ def test_modulation_stays_in_unit_interval_and_u_is_finite(nbrs, x, y):
 @given(st.floats(-1, 1), st.floats(-1, 1), st.floats(-math.pi, math.pi))
 def test_unicycle_map_inverts_eq2(ux, uy, theta):
     u = np.array([ux, uy]) * 0.05  # slow enough to stay below both limits
-    v, w = b.unicycle_command(u, theta, 0.05, 0.3, 2.9)
-    assert np.allclose(b.point_velocity(v, w, theta, 0.05), u, atol=1e-12)
+    v, w = control.unicycle_command(u, theta, 0.05, 0.3, 2.9)
+    assert np.allclose(control.point_velocity(v, w, theta, 0.05), u, atol=1e-12)
 
 
 def test_saturation_scales_the_whole_vector():
     u = np.array([3.0, 4.0])
-    s = b.saturate(u, 0.5)
+    s = control.saturate(u, 0.5)
     assert np.hypot(*s) == pytest.approx(0.5)
     assert s[0] / s[1] == pytest.approx(0.75)
-    v, w = b.unicycle_command(np.array([0.0, 10.0]), 0.0, 0.05, 0.3, 2.9)
+    v, w = control.unicycle_command(np.array([0.0, 10.0]), 0.0, 0.05, 0.3, 2.9)
     assert abs(w) == pytest.approx(2.9) and v == pytest.approx(0.0)
 
 
@@ -158,10 +158,14 @@ def test_follower_yields_and_leader_keeps_going():
     ahead = cage.radius * np.array([math.cos(a + 0.75), math.sin(a + 0.75)])  # CCW is ahead
     unit = P.length_unit
     contact = 2 * P.element_radius / unit
-    neg_curl_ahead = -b.curl_stream(ahead[None], c)
-    t_follower, *_ = b.pair_terms(behind / unit, ahead[None] / unit, neg_curl_ahead, contact, 1e-3)
-    neg_curl_behind = -b.curl_stream(behind[None], c)
-    t_leader, *_ = b.pair_terms(ahead / unit, behind[None] / unit, neg_curl_behind, contact, 1e-3)
+    neg_curl_ahead = -control.curl_stream(ahead[None], c)
+    t_follower, *_ = control.pair_terms(
+        behind / unit, ahead[None] / unit, neg_curl_ahead, contact, 1e-3
+    )
+    neg_curl_behind = -control.curl_stream(behind[None], c)
+    t_leader, *_ = control.pair_terms(
+        ahead / unit, behind[None] / unit, neg_curl_behind, contact, 1e-3
+    )
     assert t_follower[0] < 0 < t_leader[0]
     # Eq 6 by hand for this pair, 0.75 rad apart on the ring (lengths in the length unit):
     # (q_i − q_j)·(−∇×ψ(q_j)) = ∓2R² sin 0.75, over d² − D² with d the chord.
@@ -171,8 +175,8 @@ def test_follower_yields_and_leader_keeps_going():
     )
     assert t_leader[0] == pytest.approx(expected, rel=1e-12)
     assert t_follower[0] == pytest.approx(-expected, rel=1e-12)
-    _, g_follower = b.modulation(behind, ahead[None], c, cage.radius, P)
-    _, g_leader = b.modulation(ahead, behind[None], c, cage.radius, P)
+    _, g_follower = control.modulation(behind, ahead[None], c, cage.radius, P)
+    _, g_leader = control.modulation(ahead, behind[None], c, cage.radius, P)
     assert g_follower < 0.2689 < g_leader
     assert (g_follower, g_leader) == pytest.approx((0.0102755858, 0.9984892204), abs=1e-9)
 
@@ -186,14 +190,14 @@ def test_overlapping_pair_is_never_driven_together(guard, offset_angle):
     for spacing in (0.39, 0.3, 0.1):
         qa = np.array([cage.radius + 0.05, 0.0])
         qb = qa + spacing * np.array([math.cos(offset_angle), math.sin(offset_angle)])
-        ua = b.control_velocity(qa, qb[None], c, cage.radius, 60.0, params)
-        ub = b.control_velocity(qb, qa[None], c, cage.radius, 60.0, params)
+        ua = control.control_velocity(qa, qb[None], c, cage.radius, 60.0, params)
+        ub = control.control_velocity(qb, qa[None], c, cage.radius, 60.0, params)
         closing = (ua - ub) @ (qb - qa) / spacing
         assert closing <= 1e-9
 
 
 def test_pair_denominators_are_clamped_positive():
-    den2, den4 = b.pair_denominators(np.array([0.0, 0.5, 1.0, 1.2]), 1.0, 1e-3)
+    den2, den4 = control.pair_denominators(np.array([0.0, 0.5, 1.0, 1.2]), 1.0, 1e-3)
     assert np.all(den2 > 0) and np.all(den4 > 0)
     assert den2[0] == den2[1] == den2[2] == pytest.approx(1.001**2 - 1)
 
@@ -277,7 +281,7 @@ def rounds_until_closure(
 ) -> int | None:
     """Run the controllers' quorum estimate in synchronous rounds; the round all report closure."""
     m = len(positions)
-    ctrls = [CagingController(P, b.ModeState(Mode.SURROUND)) for _ in range(m)]
+    ctrls = [CagingController(P, control.ModeState(Mode.SURROUND)) for _ in range(m)]
     ids = [f"k{i}" for i in range(m)]
     for k in range(1, rounds + 1):
         published = [(ids[i], *positions[i], int(ctrls[i].mode), ctrls[i].quorum) for i in range(m)]
@@ -322,7 +326,7 @@ def test_open_chain_of_twice_n_min_plus_three_reports_false_closure_in_the_middl
     n_min = 4
     positions = chain(2 * n_min + 3)
     m = len(positions)
-    ctrls = [CagingController(P, b.ModeState(Mode.SURROUND)) for _ in range(m)]
+    ctrls = [CagingController(P, control.ModeState(Mode.SURROUND)) for _ in range(m)]
     for _ in range(20):
         published = [(f"k{i}", *positions[i], int(c.mode), c.quorum) for i, c in enumerate(ctrls)]
         decisions = [
@@ -340,12 +344,12 @@ def test_open_chain_of_twice_n_min_plus_three_reports_false_closure_in_the_middl
 
 
 def test_quorum_update_and_closure_rules():
-    assert b.quorum_update(None, 3, 5) == 0
-    assert b.quorum_update(2, 4, 5) == 3
-    assert b.quorum_update(5, 5, 5) == 5
-    assert b.closure(5, 5, 5, 5)
-    assert not b.closure(5, 4, 5, 5)
-    assert not b.closure(4, 4, 4, 5)
+    assert control.quorum_update(None, 3, 5) == 0
+    assert control.quorum_update(2, 4, 5) == 3
+    assert control.quorum_update(5, 5, 5) == 5
+    assert control.closure(5, 5, 5, 5)
+    assert not control.closure(5, 4, 5, 5)
+    assert not control.closure(4, 4, 4, 5)
 
 
 def test_surface_gap_neighbours_make_the_tube_closable():
@@ -353,8 +357,8 @@ def test_surface_gap_neighbours_make_the_tube_closable():
     cage = tube_cage(ControllerParams(n_min_rule="chord"))
     a = np.linspace(0, 2 * math.pi, 4, endpoint=False)
     positions = cage.radius * np.c_[np.cos(a), np.sin(a)]
-    surface = b.quorum_neighbour_mask(positions[0], positions[1:], cage.d_min, P)
-    centre = b.quorum_neighbour_mask(
+    surface = control.quorum_neighbour_mask(positions[0], positions[1:], cage.d_min, P)
+    centre = control.quorum_neighbour_mask(
         positions[0], positions[1:], cage.d_min, ControllerParams(quorum_neighbour_test="centre")
     )
     assert surface.sum() == 2 and centre.sum() == 0
@@ -363,8 +367,8 @@ def test_surface_gap_neighbours_make_the_tube_closable():
 def test_quorum_hysteresis_keeps_a_member_slightly_beyond_the_threshold():
     q = np.zeros(2)
     nb = np.array([[0.4 + 0.6 + 0.02, 0.0]])  # surface gap 0.62 > D_min
-    assert not b.quorum_neighbour_mask(q, nb, 0.6, P)[0]
-    assert b.quorum_neighbour_mask(q, nb, 0.6, P, np.array([True]))[0]
+    assert not control.quorum_neighbour_mask(q, nb, 0.6, P)[0]
+    assert control.quorum_neighbour_mask(q, nb, 0.6, P, np.array([True]))[0]
 
 
 def test_the_widest_gap_rule_refuses_a_pair_the_object_can_pass():
@@ -372,10 +376,10 @@ def test_the_widest_gap_rule_refuses_a_pair_the_object_can_pass():
     0.55 m (a quorum pair for D_min 0.6), but their bodies, r = 0.15 about axles 1.05 m apart,
     leave 0.75 m, which a torus of 0.6 passes; the widest-gap rule refuses them."""
     q, nb = np.zeros(2), np.array([[0.95, 0.0]])
-    assert b.quorum_neighbour_mask(q, nb, 0.6, P)[0]
+    assert control.quorum_neighbour_mask(q, nb, 0.6, P)[0]
     widest = ControllerParams(quorum_gap_rule="widest")
     assert widest.quorum_contact == pytest.approx(2 * 0.15 - 2 * 0.05)
-    assert not b.quorum_neighbour_mask(q, nb, 0.6, widest)[0]
+    assert not control.quorum_neighbour_mask(q, nb, 0.6, widest)[0]
     with pytest.raises(ValueError, match="quorum_gap_rule must be one of"):
         ControllerParams(quorum_gap_rule="narrowest")
 
@@ -384,15 +388,15 @@ def test_the_widest_gap_rule_refuses_a_pair_the_object_can_pass():
 def test_adjacent_agents_agree_on_a_single_ring(rule):
     a = np.linspace(0, 2 * math.pi, 8, endpoint=False)
     ring = 0.8 * np.c_[np.cos(a), np.sin(a)]
-    n_i, t_i = b.frame_vectors(ring[0], np.zeros(2))
-    plus, minus = b.adjacent_agents(ring[0], n_i, t_i, ring[[7, 1]], rule)
+    n_i, t_i = control.frame_vectors(ring[0], np.zeros(2))
+    plus, minus = control.adjacent_agents(ring[0], n_i, t_i, ring[[7, 1]], rule)
     assert plus == 1  # ring[1], the next one counter-clockwise
     assert minus == 0  # ring[7], the one behind
 
 
 def test_robots_in_approach_are_left_out_of_quorum():
     cage = ring_cage(0.8)
-    ctrl = CagingController(P, b.ModeState(Mode.SURROUND))
+    ctrl = CagingController(P, control.ModeState(Mode.SURROUND))
     q = np.array([0.8, 0.0])
     nb = NeighbourStates.from_rows(
         [
@@ -408,22 +412,22 @@ def test_robots_in_approach_are_left_out_of_quorum():
 
 
 def test_mode_rules_with_debounce():
-    s = b.ModeState()
+    s = control.ModeState()
     for _ in range(P.debounce_ticks - 1):
-        s = b.mode_transition(s, Mode.SURROUND, P.debounce_ticks)
+        s = control.mode_transition(s, Mode.SURROUND, P.debounce_ticks)
         assert s.mode == Mode.APPROACH
-    s = b.mode_transition(s, Mode.SURROUND, P.debounce_ticks)
+    s = control.mode_transition(s, Mode.SURROUND, P.debounce_ticks)
     assert s.mode == Mode.SURROUND
     # An interrupted streak starts over.
-    s = b.mode_transition(s, Mode.TRANSPORT, 3)
-    s = b.mode_transition(s, Mode.SURROUND, 3)
-    s = b.mode_transition(s, Mode.TRANSPORT, 3)
+    s = control.mode_transition(s, Mode.TRANSPORT, 3)
+    s = control.mode_transition(s, Mode.SURROUND, 3)
+    s = control.mode_transition(s, Mode.TRANSPORT, 3)
     assert s.mode == Mode.SURROUND and s.count == 1
-    assert b.desired_mode(Mode.APPROACH, True, False, False, False) == Mode.SURROUND
-    assert b.desired_mode(Mode.SURROUND, True, False, True, True) == Mode.TRANSPORT
-    assert b.desired_mode(Mode.SURROUND, False, True, False, False) == Mode.APPROACH
-    assert b.desired_mode(Mode.TRANSPORT, True, False, True, False) == Mode.SURROUND
-    assert b.desired_mode(Mode.TRANSPORT, False, True, True, True) == Mode.TRANSPORT
+    assert control.desired_mode(Mode.APPROACH, True, False, False, False) == Mode.SURROUND
+    assert control.desired_mode(Mode.SURROUND, True, False, True, True) == Mode.TRANSPORT
+    assert control.desired_mode(Mode.SURROUND, False, True, False, False) == Mode.APPROACH
+    assert control.desired_mode(Mode.TRANSPORT, True, False, True, False) == Mode.SURROUND
+    assert control.desired_mode(Mode.TRANSPORT, False, True, True, True) == Mode.TRANSPORT
 
 
 def test_controller_walks_through_approach_surround_transport_and_back():
@@ -451,13 +455,13 @@ def test_feedforward_is_on_by_default_and_adds_c_dot():
     c_dot = np.array([0.05, 0.0])
     assert ControllerParams().feedforward
     args = (q, np.zeros((0, 2)), np.zeros(2), cage.radius, 30.0)
-    u0 = b.control_velocity(*args, ControllerParams(feedforward=False), c_dot)
-    u1 = b.control_velocity(*args, ControllerParams(), c_dot)
+    u0 = control.control_velocity(*args, ControllerParams(feedforward=False), c_dot)
+    u1 = control.control_velocity(*args, ControllerParams(), c_dot)
     assert np.allclose(u1 - u0, c_dot)
 
 
 def test_global_closure_switch_overrides_the_local_estimate():
-    ctrl = CagingController(ControllerParams(debounce_ticks=1), b.ModeState(Mode.SURROUND))
+    ctrl = CagingController(ControllerParams(debounce_ticks=1), control.ModeState(Mode.SURROUND))
     d = ctrl.step(
         np.array([0.8, 0.0]),
         0.0,
@@ -496,11 +500,13 @@ def test_unknown_parameter_names_are_rejected():
 
 def test_bad_geometry_and_positions_raise_clear_errors():
     with pytest.raises(ValueError, match="d_max"):
-        b.cage_radius(-0.6, 0.15, 0.05, 0.08)
+        control.cage_radius(-0.6, 0.15, 0.05, 0.08)
     with pytest.raises(ValueError, match="R0 too small"):
-        b.grad_navigation(np.array([6.0, 0.0]), np.zeros(2), 0.58, 5.0)
+        control.grad_navigation(np.array([6.0, 0.0]), np.zeros(2), 0.58, 5.0)
     with pytest.raises(ValueError, match="q_i"):
-        b.control_velocity(np.array([np.nan, 0.0]), np.zeros((0, 2)), np.zeros(2), 0.58, 1.0, P)
+        control.control_velocity(
+            np.array([np.nan, 0.0]), np.zeros((0, 2)), np.zeros(2), 0.58, 1.0, P
+        )
     with pytest.raises(ValueError, match="theta"):
         CagingController().step(
             np.ones(2), math.nan, np.zeros(2), tube_cage(), NeighbourStates.empty()
@@ -529,10 +535,10 @@ def test_projecting_guard_removes_only_the_closing_component():
     q = np.zeros(2)
     nbr = np.array([[0.41, 0.0]])  # within 2 r_i + 0.02 = 0.42
     u = np.array([0.2, 0.1])
-    assert np.allclose(b.contact_guard(u, q, nbr, 0.42, "project"), [0.0, 0.1])
-    assert np.allclose(b.contact_guard(u, q, nbr, 0.42, "stop"), 0.0)
+    assert np.allclose(control.contact_guard(u, q, nbr, 0.42, "project"), [0.0, 0.1])
+    assert np.allclose(control.contact_guard(u, q, nbr, 0.42, "stop"), 0.0)
     away = np.array([-0.2, 0.1])
-    assert np.allclose(b.contact_guard(away, q, nbr, 0.42, "project"), away)
+    assert np.allclose(control.contact_guard(away, q, nbr, 0.42, "project"), away)
 
 
 def test_projecting_guard_between_two_ring_neighbours_cannot_move_inward():
@@ -540,8 +546,8 @@ def test_projecting_guard_between_two_ring_neighbours_cannot_move_inward():
     r, da = 0.58, 0.6
     q = np.array([r, 0.0])
     nbrs = r * np.array([[math.cos(da), math.sin(da)], [math.cos(-da), math.sin(-da)]])
-    assert np.allclose(b.contact_guard(np.array([-0.1, 0.0]), q, nbrs, 0.42, "project"), 0.0)
-    out = b.contact_guard(np.array([0.1, 0.05]), q, nbrs, 0.42, "project")
+    assert np.allclose(control.contact_guard(np.array([-0.1, 0.0]), q, nbrs, 0.42, "project"), 0.0)
+    out = control.contact_guard(np.array([0.1, 0.05]), q, nbrs, 0.42, "project")
     assert out[0] > 0 and ((nbrs - q) @ out <= 1e-12).all()
 
 
@@ -553,7 +559,7 @@ def test_projected_guard_never_closes_on_a_close_neighbour(nbrs, u):
     nbrs = np.array(nbrs)
     nbrs = nbrs[np.hypot(*nbrs.T) > 1e-3]
     u = np.array(u)
-    out = b.contact_guard(u, np.zeros(2), nbrs, 0.42, "project")
+    out = control.contact_guard(u, np.zeros(2), nbrs, 0.42, "project")
     close = nbrs[np.hypot(*nbrs.T) < 0.42] if len(nbrs) else nbrs
     assert (close @ out <= 1e-9).all()
     assert np.hypot(*out) <= np.hypot(*u) + 1e-12  # a filter only ever slows a robot down
@@ -589,17 +595,17 @@ def test_fields_of_many_points_are_each_points_fields(rule):
     params = ControllerParams(beta0_rule=rule)
     pts = np.random.default_rng(4).uniform(-2.0, 2.0, (25, 2))
     c = np.array([0.3, -0.2])
-    together = b.fields_at(pts, c, 0.58, params)
+    together = control.fields_at(pts, c, 0.58, params)
     for k, q in enumerate(pts):
-        assert np.array_equal(together[:, k], b.fields_at(q, c, 0.58, params)[:, 0])
+        assert np.array_equal(together[:, k], control.fields_at(q, c, 0.58, params)[:, 0])
 
 
 def test_hysteresis_by_index_equals_hysteresis_by_mask():
     rng = np.random.default_rng(5)
     dist = rng.uniform(0.2, 1.2, 40)
     was = rng.random(40) < 0.5
-    by_mask = b.quorum_members(dist, 0.6, P, was)
-    by_index = b.quorum_members(dist, 0.6, P, lambda k: bool(was[k]))
+    by_mask = control.quorum_members(dist, 0.6, P, was)
+    by_index = control.quorum_members(dist, 0.6, P, lambda k: bool(was[k]))
     gap = dist - 2 * P.element_radius
     assert np.array_equal(by_mask, by_index)
     assert np.array_equal(by_mask, gap < np.where(was, 0.6 + P.quorum_hysteresis, 0.6))
@@ -611,7 +617,7 @@ def test_guard_projection_is_the_written_out_formula_bit_for_bit():
     for _ in range(500):
         nbr = rng.uniform(-0.3, 0.3, (1, 2))
         ux, uy = rng.uniform(-1, 1, 2).tolist()
-        out = b.contact_guard(np.array([ux, uy]), np.zeros(2), nbr, 0.42, "project")
+        out = control.contact_guard(np.array([ux, uy]), np.zeros(2), nbr, 0.42, "project")
         d = math.sqrt(nbr[0, 0] * nbr[0, 0] + nbr[0, 1] * nbr[0, 1])
         ex, ey = nbr[0, 0] / d, nbr[0, 1] / d
         along = ex * ux + ey * uy

@@ -12,9 +12,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from swarm import control as b
+from swarm import control
+from swarm.behaviors import CagingController, NeighbourStates, ring_gaps
 from swarm.control.cage import Cage
-from swarm.control.controller import CagingController, NeighbourStates, ring_gaps
 from swarm.control.modes import Mode
 from swarm.control.params import ControllerParams
 from swarm.scenario.shapes import torus
@@ -78,7 +78,7 @@ def test_hand_computed_sums_have_the_pinned_values():
 
 def test_modulation_equals_the_hand_computation_at_the_default_reading():
     h = hand()
-    f, g = b.modulation(np.array(Q_I), np.array(NEIGHBOURS), np.zeros(2), R_CAGE, P)
+    f, g = control.modulation(np.array(Q_I), np.array(NEIGHBOURS), np.zeros(2), R_CAGE, P)
     assert f == pytest.approx(h["f"], rel=1e-12) and g == pytest.approx(h["g"], rel=1e-12)
 
 
@@ -88,7 +88,7 @@ def test_the_a3_default_is_the_literal_reading_fields_at_the_neighbour():
     assert P.pair_field_at == "neighbour"
     literal, other = hand("neighbour"), hand("self")
     assert abs(literal["N"] - other["N"]) > 0.01 and literal["T"] == pytest.approx(other["T"])
-    u = b.control_velocity(
+    u = control.control_velocity(
         np.array(Q_I), np.array(NEIGHBOURS), np.zeros(2), R_CAGE, 10.0, replace_guard(P)
     )
     assert u[0] == pytest.approx(literal["ux"], rel=1e-12)
@@ -114,7 +114,7 @@ def test_each_mode_uses_its_own_gains(mode, k_n, k_t):
     shape = torus()
     cage = Cage(shape.d_min, shape.d_max, 0.08, R_CAGE, 5, 12)
     ctl = CagingController(params)
-    ctl.mode_state = b.ModeState(mode=mode)
+    ctl.mode_state = control.ModeState(mode=mode)
     ctl.quorum = 5
     neighbours = NeighbourStates(
         positions=np.array(NEIGHBOURS),
@@ -138,7 +138,7 @@ def _ring_step(angles: dict[str, float], params: ControllerParams, holding: bool
     r = 0.88
     cage = Cage(0.6, 1.2, 0.08, r, 7, 18)
     ctl = CagingController(params)
-    ctl.mode_state = b.ModeState(mode=Mode.TRANSPORT)
+    ctl.mode_state = control.ModeState(mode=Mode.TRANSPORT)
     ctl.quorum = 7
     pts = np.array([[r * math.cos(a), r * math.sin(a)] for a in angles.values()])
     neighbours = NeighbourStates(

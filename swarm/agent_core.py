@@ -1,7 +1,7 @@
 """Fig. 3 for one robot, without I/O: sense (HAL frame, neighbours' published states, the
 broadcast task) → decide (mode rules, quorum, closure, eq 14) → act (v, ω) → tell (its state).
 
-`Agent` (swarm/robot/agent.py) feeds this core from Zenoh and a HAL; the in-process runner
+`Agent` (swarm/agent.py) feeds this core from Zenoh and a HAL; the in-process runner
 (swarm/run/inprocess.py) feeds the very same core directly.
 """
 
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm.behaviors import CagingController, Decision, NeighbourStates
 from swarm.control.cage import Cage
-from swarm.control.controller import CagingController, Decision, NeighbourStates
 from swarm.control.modes import Mode
 from swarm.control.params import ControllerParams
 from swarm.control.reference import LocalReference

@@ -3,7 +3,7 @@
 The loop is Fig. 3: sense (HAL frame, neighbours' published states, the broadcast task) → decide
 (mode rules, quorum, closure, eq 14) → act (v, ω to the HAL) → tell (publish own state).
 
-`AgentCore` (swarm/robot/core.py) is that loop without I/O; `Agent` here feeds it from Zenoh
+`AgentCore` (swarm/agent_core.py) is that loop without I/O; `Agent` here feeds it from Zenoh
 and a HAL, and the in-process runner (`swarm/run/inprocess.py`) feeds the very same core.
 """
 
@@ -21,12 +21,12 @@ import msgspec
 import numpy as np
 import zenoh
 
+from swarm.agent_core import AgentCore
 from swarm.control.params import ControllerParams
 from swarm.hal.base import RobotHAL
 from swarm.protocol import bus
 from swarm.protocol.link import DelayLine, Links, SimLink
 from swarm.protocol.messages import RobotState, SensorFrame, Task, encode
-from swarm.robot.core import AgentCore
 
 log = logging.getLogger("swarm.agent")
 
