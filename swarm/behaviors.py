@@ -73,12 +73,28 @@ class Decision:
     left_transport: str | None = None  # this step switched TRANSPORT → SURROUND, and why
 
 
+@dataclass(frozen=True)
+class Adjacency:
+    """The quorum stage's answer (eqs 17-22): this step's quorum value and closure estimate, the
+    adjacent agents i+ and i− (ids, and positions when both exist), and the robots that counted
+    as quorum neighbours (remembered for hysteresis)."""
+
+    quorum: int = 0
+    closed: bool = False
+    plus_id: str | None = None
+    minus_id: str | None = None
+    at: tuple[Array, Array] | None = None  # positions of i+ and i−, when both exist
+    members: frozenset[str] = frozenset()
+
+
 @dataclass
 class CagingController:
     """Fig. 3 for one robot: sense (own pose, object, neighbours) → mode rules → eq 14 → (v, ω).
 
     Holds only the robot's own memory: its mode (with debounce), its quorum value and which
-    neighbours counted for quorum last step (hysteresis).
+    neighbours counted for quorum last step (hysteresis). A step runs in stages, each a method
+    that returns what the next one needs: `_adjacency` (eqs 17-22), `_mode_step` (Fig. 3's
+    rules), `_behaviour` (the mode's field, eqs 4-14), then the unicycle map (eq 2).
     """
 
     params: ControllerParams = field(default_factory=ControllerParams)
@@ -86,7 +102,6 @@ class CagingController:
     quorum: int = 0
     _members: frozenset[str] = frozenset()
     regressions: dict[str, int] = field(default_factory=dict)  # TRANSPORT → SURROUND, by cause
-    _adjacent_at: tuple[Array, Array] | None = None  # this step's i+ and i− positions
 
     @property
     def mode(self) -> Mode:
@@ -127,67 +142,41 @@ class CagingController:
             raise ValueError(f"theta must be finite, got {theta}")
         object_centre = finite_point(object_centre, "object_centre")
         mode = self.mode_state.mode
-        centre = object_centre
-        if mode == Mode.TRANSPORT and reference is not None:
-            centre = finite_point(reference, "reference")  # transport re-centres on c(t)
 
-        # Local neighbourhood: the control law's neighbours are those within sensing range.
+        # Sense: the control law's neighbours are those within sensing range.
         rel = neighbours.positions - q
         dist2 = np.add.reduce(rel * rel, axis=1)
         nbr_q = neighbours.positions[dist2 <= p.sensing_radius**2]
 
-        # Quorum and closure (eqs 17-22), among neighbours caging (SURROUND or TRANSPORT).
-        self._adjacent_at = None
-        quorum, closure_flag, i_plus, i_minus = self._quorum_step(
-            q, centre, cage, neighbours, np.sqrt(dist2)
-        )
+        # Quorum and closure (eqs 17-22) about the centre of the mode the robot is in.
+        centre = _cage_centre(mode, object_centre, reference)
+        adjacency = self._adjacency(q, centre, cage, neighbours, np.sqrt(dist2))
+        self._members = adjacency.members
+        quorum, closure_flag = adjacency.quorum, adjacency.closed
         if global_closure is not None:
             closure_flag = bool(global_closure)
             quorum = cage.n_min if closure_flag else quorum
-        quorum_flag = quorum >= cage.n_min  # [A11]
 
-        # Mode rules (Fig. 3), then the field of the (possibly new) mode.
-        d_obj = distance_to_cage(q, centre, cage.radius)
-        wanted = desired_mode(
-            mode, d_obj <= p.d_near, d_obj > p.d_near_exit, quorum_flag, closure_flag
-        )
-        ticks = p.debounce_regress_ticks if mode == Mode.TRANSPORT else p.debounce_ticks
-        self.mode_state = mode_transition(self.mode_state, wanted, ticks)
-        new_mode = self.mode_state.mode
-        left = None
-        if mode == Mode.TRANSPORT and new_mode == Mode.SURROUND:
-            left = (
-                "global_closure"
-                if global_closure is not None
-                else "no_adjacent"
-                if i_plus is None or i_minus is None
-                else "quorum"
-            )
+        # Mode rules (Fig. 3), then the behaviour of the (possibly new) mode about its centre.
+        new_mode, left = self._mode_step(q, centre, cage, quorum, closure_flag, adjacency)
+        if left is not None and global_closure is not None:
+            left = "global_closure"
+        if left is not None:
             self.regressions[left] = self.regressions.get(left, 0) + 1
-        if new_mode != Mode.TRANSPORT:
-            centre = object_centre
-        elif reference is not None:
-            centre = finite_point(reference, "reference")
+        centre = _cage_centre(new_mode, object_centre, reference)
         self.quorum = quorum if new_mode != Mode.APPROACH else 0
 
-        dx, dy = q[0] - centre[0], q[1] - centre[1]
-        outside = dx * dx + dy * dy >= (0.99 * p.workspace_radius) ** 2
-        if outside:
-            # β0 ≤ 0 beyond the workspace disc (A1): head straight for the cage centre instead.
-            u = saturate((centre - q) * 1e3, p.v_max)
-        else:
-            u = control_velocity(
-                q,
-                nbr_q,
-                centre,
-                cage.radius,
-                p.gain(new_mode),
-                p,
-                reference_velocity if new_mode == Mode.TRANSPORT else None,
-                p.orbit_gain(new_mode, holding),
-                self._spacing(q, centre, cage, new_mode, neighbours, dist2),
-                obstacles,
-            )
+        u, outside = self._behaviour(
+            q,
+            centre,
+            cage,
+            new_mode,
+            nbr_q,
+            reference_velocity,
+            holding,
+            self._spacing(q, centre, cage, new_mode, neighbours, dist2, adjacency.at),
+            obstacles,
+        )
         v, w = unicycle_command(u, theta, p.offset, p.v_max, p.w_max)
         return Decision(
             v=v,
@@ -197,11 +186,69 @@ class CagingController:
             quorum=self.quorum,
             closure=closure_flag,
             centre=centre,
-            i_plus=i_plus,
-            i_minus=i_minus,
+            i_plus=adjacency.plus_id,
+            i_minus=adjacency.minus_id,
             outside_workspace=outside,
             left_transport=left,
         )
+
+    def _mode_step(
+        self,
+        q: Array,
+        centre: Array,
+        cage: Cage,
+        quorum: int,
+        closed: bool,
+        adjacency: Adjacency,
+    ) -> tuple[Mode, str | None]:
+        """Fig. 3's rules with debounce: the new mode, and why it left TRANSPORT if it did."""
+        p = self.params
+        mode = self.mode_state.mode
+        d_obj = distance_to_cage(q, centre, cage.radius)
+        quorate = quorum >= cage.n_min  # [A11]
+        wanted = desired_mode(mode, d_obj <= p.d_near, d_obj > p.d_near_exit, quorate, closed)
+        ticks = p.debounce_regress_ticks if mode == Mode.TRANSPORT else p.debounce_ticks
+        self.mode_state = mode_transition(self.mode_state, wanted, ticks)
+        new_mode = self.mode_state.mode
+        if mode != Mode.TRANSPORT or new_mode != Mode.SURROUND:
+            return new_mode, None
+        if adjacency.plus_id is None or adjacency.minus_id is None:
+            return new_mode, "no_adjacent"
+        return new_mode, "quorum"
+
+    def _behaviour(
+        self,
+        q: Array,
+        centre: Array,
+        cage: Cage,
+        mode: Mode,
+        nbr_q: Array,
+        reference_velocity: Array | None,
+        holding: bool,
+        spacing: Array | None,
+        obstacles: Array | None,
+    ) -> tuple[Array, bool]:
+        """The velocity of P in `mode` (eq 14 with the mode's gains, the feed-forward ċ in
+        TRANSPORT only), and whether the robot is beyond the workspace disc."""
+        p = self.params
+        dx, dy = q[0] - centre[0], q[1] - centre[1]
+        outside = dx * dx + dy * dy >= (0.99 * p.workspace_radius) ** 2
+        if outside:
+            # β0 ≤ 0 beyond the workspace disc (A1): head straight for the cage centre instead.
+            return saturate((centre - q) * 1e3, p.v_max), True
+        u = control_velocity(
+            q,
+            nbr_q,
+            centre,
+            cage.radius,
+            p.gain(mode),
+            p,
+            reference_velocity if mode == Mode.TRANSPORT else None,
+            p.orbit_gain(mode, holding),
+            spacing,
+            obstacles,
+        )
+        return u, False
 
     def _spacing(
         self,
@@ -211,6 +258,7 @@ class CagingController:
         mode: Mode,
         neighbours: NeighbourStates,
         dist2: Array,
+        adjacent_at: tuple[Array, Array] | None,
     ) -> Array | None:
         """The even-spacing velocity (`spacing_gain`): along t_i, towards the middle of the
         neighbours ahead and behind on the ring (`spacing_neighbours`); None when off, not
@@ -220,7 +268,7 @@ class CagingController:
             return None
         gaps = None
         if p.spacing_neighbours != "ring":
-            gaps = self._quorum_gaps(q, centre, cage)
+            gaps = self._quorum_gaps(q, centre, cage, adjacent_at)
         if gaps is None and p.spacing_neighbours != "quorum":
             gaps = ring_gaps(q, centre, cage.radius, neighbours, dist2, p)
         if gaps is None:
@@ -229,11 +277,13 @@ class CagingController:
         _, t_i = frame_vectors(q, centre)
         return t_i * (p.spacing_gain * cage.radius * (plus - minus) / 2)
 
-    def _quorum_gaps(self, q: Array, centre: Array, cage: Cage) -> tuple[float, float] | None:
+    def _quorum_gaps(
+        self, q: Array, centre: Array, cage: Cage, adjacent_at: tuple[Array, Array] | None
+    ) -> tuple[float, float] | None:
         """Δ⁺, Δ⁻ to this step's quorum i± when both are on the ring and on their sides."""
-        if self._adjacent_at is None:
+        if adjacent_at is None:
             return None
-        ahead, behind = self._adjacent_at
+        ahead, behind = adjacent_at
         if (
             max(
                 distance_to_cage(ahead, centre, cage.radius),
@@ -249,32 +299,43 @@ class CagingController:
             return None  # i± not on their sides of the circle (a robot off the ring's order)
         return plus, minus
 
-    def _quorum_step(
+    def _adjacency(
         self, q: Array, centre: Array, cage: Cage, neighbours: NeighbourStates, dist: Array
-    ) -> tuple[int, bool, str | None, str | None]:
+    ) -> Adjacency:
         """Eqs 17-22 among the caging neighbours; `dist` holds their distances |q_k − q|."""
         p = self.params
         if self.mode_state.mode == Mode.APPROACH or len(neighbours) == 0:
-            self._members = frozenset()
-            return 0, False, None, None
+            return Adjacency()
         ids = neighbours.ids or tuple(str(k) for k in range(len(neighbours)))
         members = self._members
         member = quorum_members(dist, cage.d_min, p, lambda k: ids[k] in members)
         member &= neighbours.modes != int(Mode.APPROACH)
         idx = member.nonzero()[0]
-        self._members = frozenset([ids[k] for k in idx.tolist()])
         n_i, t_i = frame_vectors(q, centre)
         rel = neighbours.positions[idx] - q
         a, b = adjacent_from_offsets(rel, dist[idx], n_i, t_i, p.adjacent_rule)
         q_plus = int(neighbours.quorum[idx[a]]) if a is not None else None
         q_minus = int(neighbours.quorum[idx[b]]) if b is not None else None
         quorum = quorum_update(q_plus, q_minus, cage.n_min)  # eq 21
-        closed = closure(quorum, q_plus, q_minus, cage.n_min)  # eq 22
-        plus_id = ids[idx[a]] if a is not None else None
-        minus_id = ids[idx[b]] if b is not None else None
+        at = None
         if a is not None and b is not None:
-            self._adjacent_at = (neighbours.positions[idx[a]], neighbours.positions[idx[b]])
-        return quorum, closed, plus_id, minus_id
+            at = (neighbours.positions[idx[a]], neighbours.positions[idx[b]])
+        return Adjacency(
+            quorum=quorum,
+            closed=closure(quorum, q_plus, q_minus, cage.n_min),  # eq 22
+            plus_id=ids[idx[a]] if a is not None else None,
+            minus_id=ids[idx[b]] if b is not None else None,
+            at=at,
+            members=frozenset([ids[k] for k in idx.tolist()]),
+        )
+
+
+def _cage_centre(mode: Mode, object_centre: Array, reference: Array | None) -> Array:
+    """The centre a robot's cage is about: c(t) in TRANSPORT while the path runs (transport
+    re-centres on the reference), else the object as the tracker reports it."""
+    if mode == Mode.TRANSPORT and reference is not None:
+        return finite_point(reference, "reference")
+    return object_centre
 
 
 def ring_gaps(
