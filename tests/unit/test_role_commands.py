@@ -71,3 +71,37 @@ def test_options_from_the_command_line_reach_the_plan():
     assert plan.run == "from-host-file" and plan.listen == ["tcp/127.0.0.1:7555"]
     with pytest.raises(ValueError, match="both publish the truth"):
         host_plan(UpOptions(roles=["world", "tracker"]), Scenario(), {})
+
+
+@pytest.mark.parametrize(
+    ("argv", "foreign"),
+    [
+        (["experiment", "table3"], ["--per-band", "3"]),  # table2's
+        (["experiment", "table2"], ["--ablation"]),  # table3's
+        (["experiment", "ablation"], ["--set", "gain_orbit=1"]),  # runs every deviation as is
+        (["experiment", "report", "--out", "x"], ["--workers", "2"]),  # not a batch
+        (["experiment", "sweep", "--param", "a", "--values", "1"], ["--rows", "alone"]),
+    ],
+)
+def test_each_experiment_verb_takes_only_its_own_options(argv, foreign, capsys):
+    build_parser().parse_args(argv)
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(argv + foreign)
+    assert "unrecognized arguments" in capsys.readouterr().err
+
+
+def test_experiment_verbs_keep_their_defaults_and_the_old_spellings():
+    t2 = _parse(["experiment", "table2", "--rows", "paper", "--out", "o", "--workers", "2"])
+    assert (t2.rows, t2.out, t2.workers, t2.duration, t2.objects) == (
+        "paper",
+        "o",
+        2,
+        600.0,
+        "torus,L",
+    )
+    t3 = _parse(["experiment", "table3"])
+    assert (t3.rows, t3.trials, t3.duration) == ("alone,both,paper", 10, 400.0)
+    assert _parse(["experiment", "faults", "--sizes", "1"]).extra == "1"
+    assert _parse(["experiment", "ablation", "--rows", "alone"]).row == "alone"
+    with pytest.raises(SystemExit):
+        _parse(["experiment", "sweep", "--values", "1,2"])  # --param is required
