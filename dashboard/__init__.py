@@ -1,2 +1,3 @@
-"""The viser supervision dashboard: the floor in 3D, the supervisor's controls, the launcher's
-(`dashboard.app.Dashboard`, started by `swarm dashboard` or `swarm up`)."""
+"""The viser supervision dashboard: the floor in 3D (`scene`), the supervisor's controls, the
+launcher's and the panels on the bus (`app`: `Dashboard`, started by `swarm dashboard` or
+`swarm up`)."""

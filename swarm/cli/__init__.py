@@ -1,4 +1,7 @@
-"""The `swarm` command: one subcommand per role or tool."""
+"""The `swarm` command: one subcommand per role or tool, each module a group of them with its
+handlers beside their options: `roles` (params, router, world, tracker, agent, supervisor,
+dashboard), `recording` (record, replay), `run` (one lockstep run in this process), `experiment`
+(batches and reports), `up` (every role of a host); `options` holds what they share."""
 
 from __future__ import annotations
 
@@ -18,7 +21,10 @@ __all__ = ["build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="swarm", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="swarm",
+        description="Multi-robot caging and transport: one subcommand per role or tool.",
+    )
     parser.add_argument("--version", action="version", version=f"swarm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     commands = (

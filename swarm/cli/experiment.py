@@ -11,11 +11,11 @@ from dataclasses import fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from swarm.experiment.ledger import SEED_BLOCKS
 from swarm.log import configure
-from swarm.run.ledger import SEED_BLOCKS
 
 if TYPE_CHECKING:  # imported late otherwise: `swarm --help` starts without numpy
-    from swarm.run.experiments import Trial
+    from swarm.experiment.trials import Trial
 
 
 def _value(text: str) -> object:
@@ -46,15 +46,15 @@ def _settings(items: list[str] | None) -> tuple[dict[str, object], dict[str, obj
 
 
 def _seed_block(args: argparse.Namespace, kind: str) -> tuple[str, int]:
-    from swarm.run import experiments as ex
-    from swarm.run.ledger import DEFAULT_BLOCK
+    from swarm.experiment import trials as ex
+    from swarm.experiment.ledger import DEFAULT_BLOCK
 
     block = args.seeds or DEFAULT_BLOCK.get(kind, "tuning")
     return block, ex.seed_base(block)
 
 
 def _table2(args: argparse.Namespace) -> int:
-    from swarm.run import experiments as ex
+    from swarm.experiment import trials as ex
 
     block, seed = _seed_block(args, "table2")
     controller, scenario = _settings(args.set)
@@ -76,7 +76,7 @@ def _table2(args: argparse.Namespace) -> int:
 
 
 def _table3(args: argparse.Namespace) -> int:
-    from swarm.run import experiments as ex
+    from swarm.experiment import trials as ex
 
     block, seed = _seed_block(args, "table3")
     controller, scenario = _settings(args.set)
@@ -93,7 +93,7 @@ def _table3(args: argparse.Namespace) -> int:
 
 
 def _ablation(args: argparse.Namespace) -> int:
-    from swarm.run import experiments as ex
+    from swarm.experiment import trials as ex
 
     block, seed = _seed_block(args, "sweep")
     trials = ex.ablation_trials(
@@ -108,7 +108,7 @@ def _ablation(args: argparse.Namespace) -> int:
 
 
 def _faults(args: argparse.Namespace) -> int:
-    from swarm.run import experiments as ex
+    from swarm.experiment import trials as ex
 
     block, seed = _seed_block(args, "faults")
     controller, scenario = _settings(args.set)
@@ -126,7 +126,7 @@ def _faults(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from swarm.run import experiments as ex
+    from swarm.experiment import trials as ex
 
     block, seed = _seed_block(args, "sweep")
     controller, scenario = _settings(args.set)
@@ -154,9 +154,9 @@ def _run(
     parameter: str | None = None,
 ) -> int:
     """Run a batch into `--out` (resumable), then write its tables and figures."""
-    from swarm.run import batch
-    from swarm.run.ledger import SealedBlockError
-    from swarm.run.results import write_outputs
+    from swarm.experiment import batch
+    from swarm.experiment.ledger import SealedBlockError
+    from swarm.experiment.results import write_outputs
 
     configure("experiment", level=args.log_level)
     out = Path(args.out or Path("results") / which)
@@ -192,12 +192,12 @@ def _run(
 def _report(args: argparse.Namespace) -> int:
     """Tables and figures again from a results folder; or a Markdown file's results tables made
     again from their files (`--doc`); or one row per trial as a table file (`--format`)."""
-    from swarm.run import batch
-    from swarm.run.results import write_outputs
+    from swarm.experiment import batch
+    from swarm.experiment.results import write_outputs
 
     configure("experiment", level=args.log_level)
     if args.doc:
-        from swarm.run.tables import doc_table_blocks, refresh_doc_tables
+        from swarm.experiment.tables import doc_table_blocks, refresh_doc_tables
 
         doc = Path(args.doc)
         doc.write_text(refresh_doc_tables(doc.read_text(), Path.cwd()))
@@ -209,7 +209,7 @@ def _report(args: argparse.Namespace) -> int:
     out = Path(args.out)
     rows = batch.load_results(out / "results.jsonl")
     if args.format:
-        from swarm.run.results import write_trials
+        from swarm.experiment.results import write_trials
 
         written = write_trials(rows, out / f"trials.{args.format}", args.format)
         print(f"{written}: {len(rows)} trials")
@@ -224,7 +224,7 @@ def _report(args: argparse.Namespace) -> int:
 def _sweeps(args: argparse.Namespace) -> int:
     """Every sweep under `--out` at a glance, as OUT/sweeps.md."""
     from swarm.control.params import ControllerParams
-    from swarm.run.tables import sweeps_summary
+    from swarm.experiment.tables import sweeps_summary
 
     out = Path(args.out)
     table = sweeps_summary(out, ControllerParams().as_dict())
@@ -241,9 +241,9 @@ def _batch_options(settable: bool = True) -> argparse.ArgumentParser:
     p.add_argument(
         "--seeds",
         choices=list(SEED_BLOCKS),
-        help="seed block (swarm/run/ledger.py; default: the sealed evaluation block for table2 "
-        "and table3, tuning for the others). A batch on an evaluation block is refused from a "
-        "dirty tree or from other code than the one that opened the block",
+        help="seed block (swarm/experiment/ledger.py; default: the sealed evaluation block for "
+        "table2 and table3, tuning for the others). A batch on an evaluation block is refused "
+        "from a dirty tree or from other code than the one that opened the block",
     )
     if settable:
         p.add_argument(

@@ -1,3 +1,3 @@
-"""Running the swarm: in one process (`inprocess`), as processes (`launcher`), as batches of
-trials (`experiments`, `batch`; a realtime trial by `realtime_trial`), and the tables made from
-them (`results`)."""
+"""Running one swarm run: in one process, lockstep (`inprocess`), or as processes on hosts
+(`launcher`, from a host's typed plan `host_plan`; processes stopped by PID, `processes`), and
+the lab's Zenoh configuration files (`lab_configs`). Batches of runs are `swarm.experiment`."""

@@ -18,7 +18,7 @@ PURPOSES: tuple[str, ...] = (
     "robot_tracker",  # the tracker's noise on what one robot is told (its pose, the object's)
     "object_tracker",  # the tracker's single object pose per frame (the ROS 2 face)
     "supervisor_tracker",  # the tracker's view of the floor that the supervisor acts on
-    "fault_choice",  # which robots a fault study fails, and how (swarm/run/experiments.py)
+    "fault_choice",  # which robots a fault study fails, and how (swarm/experiment/trials.py)
     "link",  # the link model's draws per channel and radio (swarm/protocol/link.py)
 )
 

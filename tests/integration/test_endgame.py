@@ -3,7 +3,7 @@ governor and goal correction off, the robots' own end-game (swarm/control/refere
 the L to within eps + l of the goal (with the end-game off the same trial stops short of it),
 and recapture brings to the goal a torus that slipped out of its ring (an escape: no success)."""
 
-from swarm.run import experiments as ex
+from swarm.experiment import trials as ex
 from swarm.run.inprocess import run_inprocess
 
 SEED = 7002  # the tuning block's second L trial at n = 7 (docs/results/ablation-alone)

@@ -10,11 +10,11 @@ import time
 
 import pytest
 
-from swarm.run import batch
-from swarm.run import experiments as ex
-from swarm.run.ledger import SEED_BLOCKS, block_of_seed, read_ledger
-from swarm.run.stats import wilson
-from swarm.run.tables import sweeps_summary, table2_markdown
+from swarm.experiment import batch
+from swarm.experiment import trials as ex
+from swarm.experiment.ledger import SEED_BLOCKS, block_of_seed, read_ledger
+from swarm.experiment.stats import wilson
+from swarm.experiment.tables import sweeps_summary, table2_markdown
 
 
 def test_wilson_interval_matches_known_values():

@@ -12,7 +12,7 @@ import json
 
 import pytest
 
-from swarm.run.experiments import PAPER_ROBOTS
+from swarm.experiment.trials import PAPER_ROBOTS
 from swarm.run.inprocess import run_inprocess
 from swarm.scenario.config import Scenario
 

@@ -1,6 +1,7 @@
 """Every results table in the docs is what its results file says, and the numbers the text cites
 come from one."""
 
+import ast
 import json
 import re
 import shutil
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from swarm.run.tables import doc_table_blocks, refresh_doc_tables
+from swarm.experiment.tables import doc_table_blocks, refresh_doc_tables
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
@@ -24,7 +25,7 @@ def test_every_results_table_matches_its_results_file(doc):
 
 
 def test_results_md_carries_the_headline_on_a_sealed_block_and_the_ablation_on_tuning():
-    from swarm.run.ledger import SEED_BLOCKS
+    from swarm.experiment.ledger import SEED_BLOCKS
 
     blocks = doc_table_blocks((ROOT / "docs" / "RESULTS.md").read_text())
     kinds = {kind for kind, _ in blocks}
@@ -155,3 +156,16 @@ def test_the_lease_table_is_its_measurement_file():
     text = (ROOT / "docs" / "DEPLOYMENT.md").read_text()
     assert f"| {measured['10000']['median_s']:.2f} s |" in text
     assert f"| {measured['1500']['median_s']:.2f} s |" in text
+
+
+def test_every_package_says_what_its_modules_are():
+    """Each package's `__init__` docstring names every module it holds (as `name` or
+    `name.py`), so a package's map cannot fall behind its files."""
+    for init in sorted([*(ROOT / "swarm").rglob("__init__.py"), ROOT / "dashboard/__init__.py"]):
+        doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+        for module in sorted(init.parent.glob("*.py")):
+            if module.name in ("__init__.py", "__main__.py"):
+                continue
+            stem = module.stem
+            named = f"`{stem}`" in doc or f"`{stem}.py`" in doc or f".{stem}." in doc
+            assert named, f"{init.relative_to(ROOT)} does not say what {module.name} is"

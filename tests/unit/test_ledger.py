@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from swarm.run import ledger
-from swarm.run.ledger import SealedBlockError, check_batch, violations
+from swarm.experiment import ledger
+from swarm.experiment.ledger import SealedBlockError, check_batch, violations
 
 CODE_A, CODE_B = "a" * 40, "b" * 40
 CLEAN_A = {"commit": "1" * 40, "code": CODE_A, "dirty": False, "changed": []}

@@ -87,7 +87,7 @@ def test_the_shapes_beyond_the_paper_span_convex_notched_and_large():
     100)."""
     import shapely
 
-    from swarm.run.experiments import team_top
+    from swarm.experiment.trials import team_top
     from swarm.scenario.config import Scenario
     from swarm.scenario.shapes import NAMED, beam, box, tee
 

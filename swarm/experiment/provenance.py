@@ -2,7 +2,7 @@
 versions of the interpreter and of the packages a trajectory depends on.
 
 Every batch records it in `batches.jsonl` and on every row of its `results.jsonl`; the seed ledger
-(`swarm/run/ledger.py`) seals an evaluation block to the code tree that first ran it.
+(`swarm/experiment/ledger.py`) seals an evaluation block to the code tree that first ran it.
 """
 
 from __future__ import annotations

@@ -7,8 +7,13 @@ import json
 from pathlib import Path
 from typing import Any
 
-from swarm.run.figures import load_trace, plot_object_paths, plot_robot_paths, plot_success_vs_n
-from swarm.run.tables import (
+from swarm.experiment.figures import (
+    load_trace,
+    plot_object_paths,
+    plot_robot_paths,
+    plot_success_vs_n,
+)
+from swarm.experiment.tables import (
     ROW_ORDER,
     ablation_markdown,
     faults_markdown,

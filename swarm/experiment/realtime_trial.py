@@ -1,7 +1,7 @@
 """A batch's trial as users run it: `swarm up` on this host, every robot its own process over a
 loopback router, in real time; its run report read back from the run folder.
 
-`swarm/run/batch.py` runs a trial this way when its scenario's clock is realtime (`--set
+`swarm/experiment/batch.py` runs a trial this way when its scenario's clock is realtime (`--set
 clock=realtime`), one at a time: real time on a shared CPU is not real time.
 """
 

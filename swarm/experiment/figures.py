@@ -8,8 +8,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from swarm.run.stats import wilson
-from swarm.run.tables import (
+from swarm.experiment.stats import wilson
+from swarm.experiment.tables import (
     ROW_NAMES,
     ROW_ORDER,
     group_rows,
@@ -34,7 +34,7 @@ def _pyplot():
 
 def plot_success_vs_n(rows: list[Row], path: Path) -> None:
     """Success rate (with Wilson intervals) against team size, one curve per object."""
-    from swarm.run.experiments import team_sizes
+    from swarm.experiment.trials import team_sizes
 
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))

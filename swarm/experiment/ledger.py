@@ -3,14 +3,14 @@ batch that did.
 
 A block is a range of trial seeds (`SeedBlock.base` + 1000 n + i). A *tuning* block takes any batch.
 An *evaluation* block is sealed: its first batch opens it for the code tree that ran it
-(`swarm/run/provenance.py`), and from then on only that code, from a clean tree, may run on it
-(the other tables of the same headline, or a resumed batch). Once its results have been seen, a
+(`swarm/experiment/provenance.py`), and from then on only that code, from a clean tree, may run on
+it (the other tables of the same headline, or a resumed batch). Once its results have been seen, a
 block's purpose is changed to tuning here, and the next headline draws from a fresh block.
 
 The ledger is a JSON Lines file, `seed-ledger.jsonl`, in the results tree (the nearest one above a
-batch's folder; `docs/results/seed-ledger.jsonl` for the repository's results): one line per
-batch, appended before it runs. `violations` reads it beside the batches' own records; a test
-runs it over `docs/results`.
+batch's folder; `docs/results/seed-ledger.jsonl` for the repository's results): one line per batch,
+appended before it runs. `violations` reads it beside the batches' own records; a test runs it over
+`docs/results`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from swarm.run.records import append_record, read_records
+from swarm.experiment.records import append_record, read_records
 
 LEDGER_NAME = "seed-ledger.jsonl"
 BLOCK_SPAN = 200_000  # every trial seed of a block lies in [base, base + BLOCK_SPAN)
@@ -101,7 +101,7 @@ def known_entries(book: Path, repository: Path | None = None) -> list[dict[str, 
     """Every entry a batch writing to the ledger BOOK must respect: BOOK's, then those of the
     checkout's own ledger (REPOSITORY/docs/results; default: the running package's checkout), so
     a block the repository sealed stays sealed for a batch whose results go elsewhere."""
-    from swarm.run.provenance import checkout
+    from swarm.experiment.provenance import checkout
 
     own = (repository or checkout()) / "docs" / "results" / LEDGER_NAME
     entries = read_ledger(book)
@@ -141,7 +141,7 @@ def check_batch(name: str, prov: dict[str, Any], entries: Iterable[dict[str, Any
         raise SealedBlockError(
             f"seed block {name!r} was opened at commit {opened.get('commit', '')[:9]} "
             f"({opened.get('date', '')}) by other code: its results have been seen. Make it a "
-            "tuning block and declare a fresh evaluation block in swarm/run/ledger.py"
+            "tuning block and declare a fresh evaluation block in swarm/experiment/ledger.py"
         )
 
 

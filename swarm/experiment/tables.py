@@ -12,7 +12,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from swarm.run.stats import (
+from swarm.experiment.stats import (
     PAPER_TABLE2,
     PAPER_TABLE3,
     SHAPES_TARGET,
@@ -352,7 +352,7 @@ def _provenance_cells(folder: Path) -> str:
 def batch_progress(folder: Path) -> tuple[int, int]:
     """(trials in FOLDER/results.jsonl, trials its last batch asked for); a batch that has not
     yet recorded itself (still running) counts as one trial short."""
-    from swarm.run.records import read_records
+    from swarm.experiment.records import read_records
 
     batches = read_records(folder / "batches.jsonl")
     done = len({r["id"] for r in read_records(folder / "results.jsonl")})
@@ -403,7 +403,7 @@ def summary_markdown(root: Path) -> str:
     """Every headline number in one table: for each batch folder under ROOT, its Table II bands
     or Table III rows of SUMMARY_ROWS, with the Wilson interval, the paper's figure (or the
     project's target for other objects), whether it is met, the seed block, commit and folder."""
-    from swarm.run.batch import load_results
+    from swarm.experiment.batch import load_results
 
     lines = _header(
         "experiment | case | robots and supervisor | success | Wilson 95 % | measure "
@@ -446,7 +446,7 @@ def summary_markdown(root: Path) -> str:
 
 def _from_file(table: Callable[[list[Row]], str]) -> Callable[[Path], str]:
     def make(path: Path) -> str:
-        from swarm.run.batch import load_results
+        from swarm.experiment.batch import load_results
 
         if not path.is_file():
             raise ValueError(f"no results file {path}")

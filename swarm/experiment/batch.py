@@ -1,12 +1,12 @@
 """Running a batch of trials: in parallel, resumable, nothing lost to a crash or Ctrl-C.
 
-Each trial is run by the in-process runner (the real agent, world and supervisor code, in
-lockstep), or, when its scenario says realtime, by `swarm up` as separate processes in real time,
-one at a time (`swarm/run/realtime_trial.py`). Finished trials are appended to `results.jsonl`,
-one run report per line with the provenance of the code that ran it, as they complete, so an
-interrupted batch resumes where it stopped; `batches.jsonl` records each batch's machine,
-provenance, seed block and wall time, and the seed ledger (`swarm/run/ledger.py`) each batch's
-block, refusing one its protocol forbids.
+Each trial is run by the in-process runner (the real agent, world and supervisor code, in lockstep),
+or, when its scenario says realtime, by `swarm up` as separate processes in real time, one at a time
+(`swarm/experiment/realtime_trial.py`). Finished trials are appended to `results.jsonl`, one run
+report per line with the provenance of the code that ran it, as they complete, so an interrupted
+batch resumes where it stopped; `batches.jsonl` records each batch's machine, provenance, seed block
+and wall time, and the seed ledger (`swarm/experiment/ledger.py`) each batch's block, refusing one
+its protocol forbids.
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from swarm.run import ledger
-from swarm.run.experiments import Trial
-from swarm.run.provenance import provenance
-from swarm.run.records import append_record, read_records
+from swarm.experiment import ledger
+from swarm.experiment.provenance import provenance
+from swarm.experiment.records import append_record, read_records
+from swarm.experiment.trials import Trial
 from swarm.scenario.config import Scenario
 
 
@@ -35,7 +35,7 @@ def run_trial(trial: Trial, traces: Path | None = None, bags: Path | None = None
 
     sc = Scenario(**trial.scenario)
     if sc.clock == "realtime":  # as users run it: separate processes, in real time
-        from swarm.run.realtime_trial import run_trial_realtime
+        from swarm.experiment.realtime_trial import run_trial_realtime
 
         folder = (traces or Path(".")).parent
         report = run_trial_realtime(trial.scenario, trial.id, folder)
@@ -182,7 +182,7 @@ def run_batch(
                 "crashed": failures,
                 "interrupted": interrupted,
                 "workers": workers,
-                "seeds": seeds,  # the seed block (swarm/run/ledger.py) the trials drew from
+                "seeds": seeds,  # the seed block (swarm/experiment/ledger.py) the trials drew from
                 "seed_base": None if seeds is None else ledger.seed_base(seeds),
                 "wall_time": time.monotonic() - t0,
                 "machine": where,

@@ -1,9 +1,10 @@
 """The experiments (docs/EXPERIMENTS.md E1–E3, E5) as lists of trials: Table II, Table III, the
 ablation of every deviation, the parameter sweeps and the faults study, each on a named block of
-seeds (`swarm/run/ledger.py`).
+seeds (`swarm/experiment/ledger.py`).
 
-A `Trial` is a full `Scenario` with labels; swarm/run/batch.py runs a list of them, and tables
-and figures are made from what it leaves (`swarm/run/results.py`, `tables.py`, `figures.py`).
+A `Trial` is a full `Scenario` with labels; swarm/experiment/batch.py runs a list of them, and
+tables and figures are made from what it leaves (`swarm/experiment/results.py`, `tables.py`,
+`figures.py`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from swarm.control.params import ControllerParams
-from swarm.run.ledger import DEFAULT_BLOCK, seed_base
+from swarm.experiment.ledger import DEFAULT_BLOCK, seed_base
 from swarm.scenario.config import Scenario
 from swarm.scenario.faults import Fault
 from swarm.scenario.shapes import PAPER_OBJECTS
