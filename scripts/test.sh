@@ -7,4 +7,5 @@ bash scripts/setup.sh
 .venv/bin/ruff check swarm dashboard tests benchmarks scripts
 .venv/bin/ruff format --check swarm dashboard tests benchmarks scripts
 .venv/bin/mypy
+.venv/bin/mypy --strict swarm/protocol swarm/control  # the wire and the equations, strictly
 .venv/bin/python -m pytest "$@"

@@ -21,14 +21,16 @@ Array = NDArray[np.float64]
 def shape_function(q: Array, c: Array, r_cage: float) -> Array:
     """γ = s(q) = |q − c|² − r_cage² (< 0 inside the circle, > 0 outside)."""
     d = np.asarray(q, dtype=float) - c
-    return np.sum(d * d, axis=-1) - r_cage * r_cage
+    gamma: Array = np.sum(d * d, axis=-1) - r_cage * r_cage
+    return gamma
 
 
 def workspace_function(q: Array, c: Array, workspace_radius: float, rule: str = "centred") -> Array:
     """[A1] β0 = R0² − |q − c|² (centred, default) or R0² − |q|² (origin)."""
     q = np.asarray(q, dtype=float)
     d = q - c if rule == "centred" else q
-    return workspace_radius * workspace_radius - np.sum(d * d, axis=-1)
+    beta0: Array = workspace_radius * workspace_radius - np.sum(d * d, axis=-1)
+    return beta0
 
 
 def navigation_function(
@@ -53,13 +55,15 @@ def grad_navigation(
         b = workspace_radius * workspace_radius - rel2
         _require_inside_workspace(b)
         scale = 2 * g * (2 * b + g) / (g * g + b) ** 2
-        return scale[..., None] * rel
+        grad: Array = scale[..., None] * rel
+        return grad
     b = workspace_radius * workspace_radius - np.sum(q * q, axis=-1)
     _require_inside_workspace(b)
     grad_g = 2 * rel
     grad_b = -2 * q
     num = g[..., None] * (2 * b[..., None] * grad_g - g[..., None] * grad_b)
-    return num / ((g * g + b) ** 2)[..., None]
+    grad_origin: Array = num / ((g * g + b) ** 2)[..., None]
+    return grad_origin
 
 
 _CURL_SIGN = np.array([2.0, -2.0])
@@ -71,7 +75,8 @@ def curl_stream(q: Array, c: Array) -> Array:
     The law uses −∇×ψ, which orbits counter-clockwise at speed 2|q − c|.
     """
     rel = np.asarray(q, dtype=float) - c
-    return rel[..., ::-1] * _CURL_SIGN
+    curl: Array = rel[..., ::-1] * _CURL_SIGN
+    return curl
 
 
 def expit(x: Array | float) -> Array:
@@ -123,7 +128,8 @@ def interaction_sum(
     if len(q_j) == 0:
         return np.zeros(np.shape(fields_j)[:-2])
     x2, x4, den2, den4 = pair_terms(q_i, q_j, fields_j, contact, margin)
-    return np.add.reduce(sigma_plus(x2) / den2 - sigma_minus(x4) / den4, axis=-1)
+    total: Array = np.add.reduce(sigma_plus(x2) / den2 - sigma_minus(x4) / den4, axis=-1)
+    return total
 
 
 def fields_at(points: Array, c: Array, r_cage: float, params: ControllerParams) -> Array:

@@ -25,7 +25,8 @@ def path_points(traj: Trajectory) -> np.ndarray:
     if traj.kind == "sinusoidal":
         x = np.linspace(0.0, traj.length, max(2, int(traj.length / 0.01) + 1))
         y = traj.amplitude * np.sin(2 * math.pi * x / traj.wavelength)
-        return np.c_[x * c - y * s, x * s + y * c]
+        points: np.ndarray = np.c_[x * c - y * s, x * s + y * c]
+        return points
     return np.array([[0.0, 0.0], *traj.points], dtype=float)
 
 
@@ -103,7 +104,7 @@ def path_done(traj: Trajectory, tau: float) -> bool:
     """Whether `tau` seconds of reference motion reach the end of the path (anchored only)."""
     if traj.origin is None or traj.t0 is None:
         return False
-    return traj.speed * tau >= _polyline(traj).cum[-1]
+    return bool(traj.speed * tau >= _polyline(traj).cum[-1])
 
 
 def path_length(traj: Trajectory) -> float:
@@ -114,7 +115,8 @@ def path_length(traj: Trajectory) -> float:
 def final_point(traj: Trajectory) -> np.ndarray | None:
     if traj.origin is None:
         return None
-    return np.asarray(traj.origin, dtype=float) + path_points(traj)[-1]
+    end: np.ndarray = np.asarray(traj.origin, dtype=float) + path_points(traj)[-1]
+    return end
 
 
 def crosstrack_distance(traj: Trajectory, p: np.ndarray) -> float:

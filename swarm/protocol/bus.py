@@ -18,9 +18,9 @@ import signal
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, TypeVar, cast
 
 import msgspec
 import zenoh
@@ -111,8 +111,9 @@ def undeclare_all(*entities: Any) -> None:
 def close_quietly(session: zenoh.Session, *entities: Any) -> None:
     """Undeclare entities, then close the session; a close that times out under load is logged."""
     undeclare_all(*entities)
+    close = cast(Callable[[], None], session.close)  # zenoh's stub leaves it untyped
     try:
-        session.close()
+        close()
     except Exception as exc:
         log.warning("session close failed: %s", exc)
 
@@ -130,7 +131,7 @@ class Inbox(Generic[T]):
     role: str
     interval: float = 5.0
     rejected: Counter[str] = field(default_factory=Counter)
-    _decoder: Any = None
+    _decoder: msgspec.msgpack.Decoder[T] = field(init=False)
     _last_log: dict[tuple[str, str], float] = field(default_factory=dict)
     _lock: threading.Lock = field(default_factory=threading.Lock)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated, Literal, TypeVar
 
 import msgspec
 import numpy as np
@@ -341,13 +341,14 @@ def _enc_hook(obj: object) -> object:
 
 
 _encoder = msgspec.msgpack.Encoder(enc_hook=_enc_hook)
+S = TypeVar("S")
 
 
 def encode(message: Struct) -> bytes:
     return _encoder.encode(message)
 
 
-def decoder(kind: type) -> msgspec.msgpack.Decoder:
+def decoder(kind: type[S]) -> msgspec.msgpack.Decoder[S]:
     """A reusable validating decoder for one message type."""
     return msgspec.msgpack.Decoder(kind)
 

@@ -138,7 +138,7 @@ def type_hash(msgtype: str, distribution: str = "jazzy") -> str:
     if distribution == "humble":
         typestore(distribution).types[msgtype]  # an unknown type still fails here
         return HUMBLE_TYPE_HASH
-    return typestore(distribution).hash_rihs01(msgtype)
+    return str(typestore(distribution).hash_rihs01(msgtype))
 
 
 def serialize(message: Any, msgtype: str, distribution: str = "jazzy") -> bytes:
