@@ -160,7 +160,7 @@ def _supervisor(args: argparse.Namespace) -> int:
         sup = Supervisor(
             session,
             bus.Keys(args.run),
-            **supervisor_setup(sc),
+            supervisor_setup(sc),
             autostart=not args.wait_start,
             trace=bool(args.trace),
         )

@@ -15,7 +15,7 @@ from swarm.protocol import bus
 
 def _run(args: argparse.Namespace) -> int:
     from swarm.run.inprocess import run_inprocess
-    from swarm.supervisor.report import write_report, write_trace
+    from swarm.supervisor.report import summary, write_report, write_trace
 
     configure("run", level=args.log_level)
     sc = replace(scenario_from(args), clock="lockstep")
@@ -46,8 +46,7 @@ def _run(args: argparse.Namespace) -> int:
         write_report(Path(args.report), sc, results)
     if args.trace and trace is not None:
         write_trace(Path(args.trace), trace)
-    keys = ("success", "phase", "t_first_closure", "t_all_transport", "t_success", "rmse")
-    print(json.dumps({k: results.get(k) for k in (*keys, "sim_time", "wall_time")}, indent=2))
+    print(json.dumps(summary(results), indent=2))
     return 0 if results["success"] else 1
 
 

@@ -104,7 +104,7 @@ def run_inprocess(
         if tap is not None:
             tap(wire.task, world.time, encode(task))
 
-    sup = SupervisorCore(**supervisor_setup(sc), trace=trace, announce=announce)
+    sup = SupervisorCore(supervisor_setup(sc), trace=trace, announce=announce)
     sup.start()
     for key, pose in zip(sorted(robots), spawn, strict=True):
         world.add_robot(key, pose)
@@ -125,7 +125,7 @@ def run_inprocess(
             for key, frame in frames.items():
                 if frame.scan is not None:
                     tap(wire.sensors(key), frame.stamp, encode(frame))
-        sup.judge(truth, {r.key: states[r.key] for r in truth.robots if r.key in states})
+        sup.tick(truth, {r.key: states[r.key] for r in truth.robots if r.key in states})
         task_seq = sup.task.seq  # in force from the next tick on
         if transport_began is None and states:
             if all(st.mode == Mode.TRANSPORT for st in states.values()):

@@ -24,6 +24,7 @@ from swarm.run.host_plan import HostPlan, UpOptions, host_plan
 from swarm.run.processes import ProcessGroup
 from swarm.scenario.config import Scenario
 from swarm.scenario.faults import Fault, FaultSchedule
+from swarm.supervisor.report import summary
 
 log = logging.getLogger("swarm.launcher")
 
@@ -348,29 +349,13 @@ class Launch:
             if self.faults.applied:  # the faults this launcher applied go into the report
                 data["faults"] = data.get("faults", []) + self.faults.applied
                 self.report.write_text(json.dumps(data, indent=2, default=str))
-            print(json.dumps({k: data.get(k) for k in SUMMARY_KEYS}, indent=2))
+            print(json.dumps(summary(data), indent=2))
             print(f"report: {self.report}")
             return 0 if data.get("success") else 1
         if "supervisor" not in self.roles:
             return 0 if self.status.phase == "success" else 1
         print("no report was written (interrupted?)")
         return 1
-
-
-# The run report's keys `swarm up` prints when the run ends.
-SUMMARY_KEYS = (
-    "success",
-    "phase",
-    "t_first_closure",
-    "t_all_transport",
-    "t_success",
-    "rmse",
-    "overlaps",
-    "min_robot_gap",
-    "mode_regressions",
-    "sim_time",
-    "wall_time",
-)
 
 
 def status_line(s: TaskStatus) -> str:

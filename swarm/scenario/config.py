@@ -21,6 +21,7 @@ import msgspec
 from swarm.control.cage import Cage
 from swarm.control.params import ControllerParams
 from swarm.protocol.link import LinkConfig, parse_link
+from swarm.protocol.messages import TrajectoryKind
 from swarm.scenario.faults import Fault, parse_faults
 from swarm.scenario.shapes import NAMED, ObjectShape, polygon
 
@@ -66,7 +67,7 @@ class Scenario:
     clock: Literal["realtime", "lockstep"] = "realtime"
     dt: float = 0.05
     duration: float = 600.0  # simulated seconds before the supervisor declares failure
-    trajectory: str = "waypoint"
+    trajectory: TrajectoryKind = "waypoint"
     goal: tuple[float, float] | None = None  # default: 2 m from the object in a seeded direction
     speed: float = 0.05
     length: float = 3.0

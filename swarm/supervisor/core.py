@@ -13,11 +13,9 @@ from typing import Any
 import msgspec
 import numpy as np
 
-from swarm.control.cage import Cage
 from swarm.control.modes import Mode
 from swarm.control.trajectory import reference
 from swarm.protocol.messages import (
-    ObjectSpec,
     RobotState,
     SupervisorControl,
     Task,
@@ -25,14 +23,9 @@ from swarm.protocol.messages import (
     Trajectory,
     WorldTruth,
 )
-from swarm.supervisor.corrections import (
-    DEFAULT_GOVERNOR,
-    GoalCorrection,
-    GoalCorrector,
-    OverheadClosure,
-    ReferenceGovernor,
-)
+from swarm.supervisor.corrections import GoalCorrector, OverheadClosure, ReferenceGovernor
 from swarm.supervisor.judge import Judge, Metrics
+from swarm.supervisor.setup import SupervisorSetup
 
 log = logging.getLogger("swarm.supervisor")
 
@@ -50,46 +43,45 @@ class SupervisorCore:
 
     def __init__(
         self,
-        obj: ObjectSpec,
-        trajectory: Trajectory,
-        cage: Cage,
-        offset: float = 0.05,
-        duration: float = 600.0,
-        global_closure: bool = False,
-        global_closure_rule: str = "gaps",
-        global_closure_hysteresis: float = 0.0,
+        setup: SupervisorSetup,
         autostart: bool = True,
-        governor: tuple[float, float, float] | None = DEFAULT_GOVERNOR,
         trace: bool = False,
-        goal_correction: GoalCorrection | None = None,
-        robot_radius: float = 0.15,
         announce: Callable[[Task], None] | None = None,
-        escape_verdict: str = "failure",
-        escape_test: str = "moved",
     ) -> None:
-        self.cage, self.offset, self.duration = cage, offset, duration
-        self.robot_radius = robot_radius
+        """`setup`: what the scenario gives (`supervisor_setup`); `autostart`: start the task at
+        once (else wait for a start flag); `trace`: keep a per-tick trace; `announce`: where
+        task changes go (the bus node's broadcast)."""
+        cage, offset = setup.cage, setup.offset
+        self.cage, self.offset, self.duration = cage, offset, setup.duration
+        self.robot_radius = setup.robot_radius
         self.announce = announce
         self.corrector = (
-            None if goal_correction is None else GoalCorrector(goal_correction, cage, offset)
+            None
+            if setup.goal_correction is None
+            else GoalCorrector(setup.goal_correction, cage, offset)
         )
         self.overhead = (
-            OverheadClosure(cage, robot_radius, global_closure_rule, global_closure_hysteresis)
-            if global_closure
+            OverheadClosure(
+                cage,
+                setup.robot_radius,
+                setup.global_closure_rule,
+                setup.global_closure_hysteresis,
+            )
+            if setup.global_closure
             else None
         )
-        self.governor = None if governor is None else ReferenceGovernor(governor, cage)
+        self.governor = None if setup.governor is None else ReferenceGovernor(setup.governor, cage)
         self.task = Task(
             # Wall-clock based, so a restarted supervisor's task outranks the one robots hold.
             seq=int(time.time() * 1000),
             stamp=0.0,
-            object=obj,
-            trajectory=trajectory,
+            object=setup.obj,
+            trajectory=setup.trajectory,
             flag="start" if autostart else "idle",
-            global_closure=False if global_closure else None,
+            global_closure=False if setup.global_closure else None,
             cage_radius=cage.radius,
         )
-        self.judge_ = Judge(cage, offset, duration, escape_verdict, escape_test)
+        self.judge = Judge(cage, offset, setup.duration, setup.escape_verdict, setup.escape_test)
         self.phase = "idle" if not autostart else "approach"
         self.reason = ""
         self.t_start: float | None = None
@@ -105,7 +97,7 @@ class SupervisorCore:
 
     @property
     def metrics(self) -> Metrics:
-        return self.judge_.metrics
+        return self.judge.metrics
 
     @property
     def corrections(self) -> int:
@@ -157,7 +149,7 @@ class SupervisorCore:
             if self.corrector is not None:  # a corrected end of the old path: judge the new one
                 self.corrector.reset()
             changes["trajectory"] = traj = new
-            self.judge_.reset_goal()
+            self.judge.reset_goal()
         if msg.flag == "hold" and traj.held_since is None:
             changes["trajectory"] = msgspec.structs.replace(traj, held_since=self.now)
             changes["flag"] = "hold"
@@ -177,14 +169,14 @@ class SupervisorCore:
 
     # --- one tick ----------------------------------------------------------------------------
 
-    def judge(self, truth: WorldTruth, used: dict[str, RobotState]) -> None:
+    def tick(self, truth: WorldTruth, used: dict[str, RobotState]) -> None:
         """One tick of the floor, with the robots' states of the previous tick: the judge
         measures the truth, the supervisor decides from `truth.tracker` alone."""
         self.now = truth.stamp
         self.last_truth = truth
         if self.trace is not None and not self.done.is_set():
             self._record(truth, used)
-        self.judge_.measure(truth, used)
+        self.judge.measure(truth, used)
         if self.phase in ("idle", "success", "failure", "aborted"):
             return
         if self.t_start is None:
@@ -196,7 +188,7 @@ class SupervisorCore:
                 log.warning("the truth of tick %d carries no tracker view: no decision", truth.tick)
         else:
             self._decide(truth.tracker, used)
-        verdict = self.judge_.judge(truth, used, self._nominal or self.task.trajectory, elapsed)
+        verdict = self.judge.judge(truth, used, self._nominal or self.task.trajectory, elapsed)
         if verdict is not None:
             self._finish(verdict.phase, verdict.reason)
 

@@ -32,6 +32,7 @@ from swarm.protocol.messages import (
     encode,
 )
 from swarm.supervisor.core import SupervisorCore
+from swarm.supervisor.setup import SupervisorSetup
 
 log = logging.getLogger("swarm.supervisor")
 
@@ -40,12 +41,18 @@ class Supervisor:
     """The supervisor process: a `SupervisorCore` on the bus. It serves the task to late joiners,
     re-broadcasts it, publishes status, and in lockstep acknowledges every judged tick."""
 
-    def __init__(self, session: zenoh.Session, keys: bus.Keys, *args: Any, **kwargs: Any) -> None:
-        """The bus session and key space, then `SupervisorCore`'s arguments (but `announce`: this
-        node broadcasts)."""
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: bus.Keys,
+        setup: SupervisorSetup,
+        autostart: bool = True,
+        trace: bool = False,
+    ) -> None:
+        """The bus session and key space, then `SupervisorCore`'s arguments (this node is where
+        its task changes go)."""
         self._clock: str | None = None  # the world's, from its truth
-        self.core = SupervisorCore(*args, **kwargs)
-        self.core.announce = self._announce
+        self.core = SupervisorCore(setup, autostart, trace, announce=self._announce)
         self.session, self.keys = session, keys
         self.truth_inbox = bus.Inbox(WorldTruth, "supervisor")
         self.state_inbox = bus.Inbox(RobotState, "supervisor")
@@ -309,7 +316,7 @@ class Supervisor:
                 elif item is not None:
                     self._clock = item.clock
                     used = self._states_for(item)
-                    self.core.judge(item, used)
+                    self.core.tick(item, used)
                     if self.core.done.is_set() and self._final_link is None:
                         # The counts as the verdict saw them, not those of the ticks after it.
                         ends = [s.link for s in used.values() if s.link]

@@ -2,19 +2,43 @@
 
 from __future__ import annotations
 
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from swarm.scenario.config import Scenario
 
 
-def write_trace(path: Any, trace: list[dict[str, Any]]) -> None:
+# The run report's keys a person reads first: `swarm run` and `swarm up` print them at the end.
+SUMMARY_KEYS = (
+    "success",
+    "phase",
+    "t_first_closure",
+    "t_all_transport",
+    "t_success",
+    "rmse",
+    "overlaps",
+    "min_robot_gap",
+    "mode_regressions",
+    "sim_time",
+    "wall_time",
+)
+
+
+def summary(report: dict[str, Any]) -> dict[str, Any]:
+    """The report's `SUMMARY_KEYS`, in that order."""
+    return {key: report.get(key) for key in SUMMARY_KEYS}
+
+
+def write_trace(path: Path, trace: list[dict[str, Any]]) -> None:
     """The per-tick trace (object, reference, robots' positions and modes) as JSON."""
     import json
-    from pathlib import Path
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(trace, separators=(",", ":")))
 
 
-def run_report(sc: Any, results: dict[str, Any]) -> dict[str, Any]:
+def run_report(sc: Scenario, results: dict[str, Any]) -> dict[str, Any]:
     """One run's report: the seed and every parameter, then the results."""
     return {
         "seed": sc.seed,
@@ -24,10 +48,9 @@ def run_report(sc: Any, results: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def write_report(path: Any, sc: Any, results: dict[str, Any]) -> None:
+def write_report(path: Path, sc: Scenario, results: dict[str, Any]) -> None:
     """The run report as one JSON object."""
     import json
-    from pathlib import Path
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(run_report(sc, results), indent=2, default=str))

@@ -20,6 +20,7 @@ from swarm.protocol.messages import (
 )
 from swarm.supervisor.core import SupervisorCore
 from swarm.supervisor.corrections import GoalCorrection
+from swarm.supervisor.setup import SupervisorSetup
 
 DT = 0.05
 
@@ -39,11 +40,13 @@ CORRECTION = GoalCorrection()
 def make(goal=(0.5, 0.0), correction: GoalCorrection | None = CORRECTION) -> Recorder:
     cage = Cage.for_object(0.6, 0.6, 0.08, ControllerParams())
     sup = Recorder(
-        obj=ObjectSpec(d_min=0.6, d_max=0.6, eps=0.08),
-        trajectory=Trajectory(kind="waypoint", speed=0.1, goal=goal),
-        cage=cage,
-        governor=None,
-        goal_correction=correction,
+        setup=SupervisorSetup(
+            obj=ObjectSpec(d_min=0.6, d_max=0.6, eps=0.08),
+            trajectory=Trajectory(kind="waypoint", speed=0.1, goal=goal),
+            cage=cage,
+            governor=None,
+            goal_correction=correction,
+        )
     )
     sup.start()
     return sup
@@ -91,7 +94,7 @@ def run(sup: Recorder, ticks: range, obj, tracked=None) -> None:
     for k in ticks:
         if sup.done.is_set():
             return
-        sup.judge(*view(k, obj(k) if callable(obj) else obj, tracked))
+        sup.tick(*view(k, obj(k) if callable(obj) else obj, tracked))
 
 
 def test_object_resting_off_the_goal_gets_the_reference_nudged_and_is_judged_at_the_goal():
@@ -131,9 +134,11 @@ def test_decisions_follow_the_tracker_not_the_truth():
     holds c(t) (it acts on the tracker), while the judge's error is the truth's."""
     cage = Cage.for_object(0.6, 0.6, 0.08, ControllerParams())
     sup = Recorder(
-        obj=ObjectSpec(d_min=0.6, d_max=0.6, eps=0.08),
-        trajectory=Trajectory(kind="linear", speed=0.05, length=3.0),
-        cage=cage,
+        setup=SupervisorSetup(
+            obj=ObjectSpec(d_min=0.6, d_max=0.6, eps=0.08),
+            trajectory=Trajectory(kind="linear", speed=0.05, length=3.0),
+            cage=cage,
+        )
     )
     sup.start()
     run(sup, range(0, 2), (0.0, 0.0), tracked=(0.2, 0.1))
@@ -152,7 +157,7 @@ def test_no_tracker_view_no_decision():
     truth, used = view(0, (0.0, 0.0))
     import msgspec
 
-    sup.judge(msgspec.structs.replace(truth, tracker=None), used)
+    sup.tick(msgspec.structs.replace(truth, tracker=None), used)
     assert sup.task.trajectory.origin is None and sup.no_view == 1
 
 
@@ -161,7 +166,7 @@ def test_the_task_carries_the_cage_the_scenario_makes_for_the_dashboard():
     from swarm.supervisor.setup import supervisor_setup
 
     sc = Scenario(object="torus", robots=5, controller={"robot_radius": 0.2, "offset": 0.08})
-    core = SupervisorCore(**supervisor_setup(sc))
+    core = SupervisorCore(supervisor_setup(sc))
     assert core.task.cage_radius == pytest.approx(sc.cage().radius)
     assert core.task.cage_radius != pytest.approx(Scenario(object="torus").cage().radius)
     assert core.robot_radius == 0.2
