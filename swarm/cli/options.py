@@ -5,13 +5,16 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from swarm.protocol import zenoh_config
 
 if TYPE_CHECKING:
     from swarm.protocol.scarab_ros2 import ScarabConfig
+    from swarm.run.role_spec import OptionsBase, RoleSpec
     from swarm.scenario.config import Scenario
+
+    Opts = TypeVar("Opts", bound=OptionsBase)
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -60,6 +63,36 @@ def common_options(
             help="the link model's preset: off, wifi-lab, wifi-busy, wifi-bad (a scenario "
             "file's [link] table sets each field; swarm/protocol/link.py)",
         )
+
+
+def spec_option(p: argparse.ArgumentParser) -> None:
+    """`--spec FILE`, a role's whole start as `swarm up` wrote it (swarm/run/role_spec.py); it
+    goes last, after every other option of the role, whose defaults it keeps to refuse a mix."""
+    p.add_argument(
+        "--spec",
+        metavar="FILE",
+        help="start from this role spec (JSON, written by swarm up) instead of the flags",
+    )
+    p.set_defaults(flag_defaults={a.dest: a.default for a in p._actions if a.dest != "help"})
+
+
+def role_spec(
+    args: argparse.Namespace, kind: type[Opts], scenario: bool = True
+) -> tuple[RoleSpec, Opts]:
+    """The role's spec: from `--spec FILE`, or else from its flags (and the scenario's)."""
+    from swarm.run.role_spec import from_flags, load_spec
+
+    if args.spec:
+        given = [
+            dest
+            for dest, default in args.flag_defaults.items()
+            if dest != "spec" and getattr(args, dest, default) != default
+        ]
+        if given:
+            flags = ", ".join("--" + d.replace("_", "-") for d in sorted(given))
+            raise ValueError(f"--spec holds the whole start: drop {flags}")
+        return load_spec(Path(args.spec), kind)
+    return from_flags(args, kind, scenario_from(args) if scenario else None)
 
 
 def scarab_config(path: str | None) -> ScarabConfig:

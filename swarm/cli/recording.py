@@ -5,17 +5,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from swarm.cli.options import common_options
+from swarm.cli.options import common_options, role_spec, spec_option
 from swarm.log import configure
 from swarm.protocol import bus, zenoh_config
 
 
 def _record(args: argparse.Namespace) -> int:
     from swarm.record.recorder import Recorder
+    from swarm.run.role_spec import RecordOptions
 
-    configure("record", level=args.log_level)
-    with bus.role_session(args.connect, "record") as (session, stop):
-        Recorder(session, bus.Keys(args.run), Path(args.out)).run(stop)
+    spec, opts = role_spec(args, RecordOptions, scenario=False)
+    configure("record", level=spec.log_level)
+    with bus.role_session(spec.connect, "record") as (session, stop):
+        Recorder(session, bus.Keys(spec.run), Path(opts.out)).run(stop)
     return 0
 
 
@@ -33,7 +35,8 @@ def add_recording_commands(sub: argparse._SubParsersAction) -> None:
     """Recording a live run and playing a bag back (docs/RECORDING.md)."""
     p = sub.add_parser("record", help="record a run into a rosbag2 bag (MCAP) as it goes")
     common_options(p, scenario=False)
-    p.add_argument("--out", required=True, help="the bag's folder (must not exist)")
+    p.add_argument("--out", help="the bag's folder (must not exist)")
+    spec_option(p)
     p.set_defaults(handler=_record)
 
     p = sub.add_parser("replay", help="play a recorded bag onto the bus, for the dashboard")

@@ -9,13 +9,14 @@ import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from swarm.cli.options import common_options, scarab_config, scenario_from
+from swarm.cli.options import common_options, role_spec, scarab_config, spec_option
 from swarm.log import configure
 from swarm.protocol import bus, zenoh_config
 
 if TYPE_CHECKING:
     from swarm.hal.base import RobotHAL
     from swarm.protocol.link import Links
+    from swarm.run.role_spec import RoleSpec
     from swarm.scenario.config import Scenario
 
 log = logging.getLogger("swarm.cli")
@@ -29,41 +30,46 @@ def _params(args: argparse.Namespace) -> int:
 
 
 def _router(args: argparse.Namespace) -> int:
-    configure("router", level=args.log_level)
-    return bus.run_router(args.listen or None, args.peer or None, args.config)
+    from swarm.run.role_spec import RouterOptions
+
+    spec, opts = role_spec(args, RouterOptions, scenario=False)
+    configure("router", level=spec.log_level)
+    return bus.run_router(opts.listen or None, opts.peer or None, opts.config)
 
 
 def _world(args: argparse.Namespace) -> int:
+    from swarm.run.role_spec import WorldOptions
     from swarm.sim.floor import build_world
     from swarm.sim.roster import Roster
     from swarm.world_server import ServeOptions, WorldServer
 
-    configure("world", level=args.log_level)
-    sc = scenario_from(args)
+    spec, opts = role_spec(args, WorldOptions)
+    configure("world", level=spec.log_level)
+    sc = _scenario(spec)
     shape = sc.shape()
     cage = sc.cage()
-    world, spawn = build_world(sc, arena=args.arena)
+    world, spawn = build_world(sc, arena=opts.arena)
     centre = (sc.object_x, sc.object_y)
-    with bus.role_session(args.connect, "world") as (session, stop):
+    with bus.role_session(spec.connect, "world") as (session, stop):
         server = WorldServer(
             session,
-            bus.Keys(args.run),
+            bus.Keys(spec.run),
             world,
             Roster(
                 spawn,
                 (*centre, cage.radius + sc.spawn_inner, cage.radius + sc.spawn_outer),
                 # A real robot whose agent is gone still stands on the floor, motors stopped.
-                remove_departed=(args.departed or ("keep" if args.ros2 is not None else "remove"))
+                remove_departed=(opts.departed or ("keep" if opts.ros2 is not None else "remove"))
                 == "remove",
             ),
             ServeOptions(
                 clock=sc.clock,
                 expected_robots=sc.robots if sc.clock == "lockstep" else 0,
-                lockstep_timeout=args.lockstep_timeout,
-                supervised=args.supervised,
-                ros2=scarab_config(args.ros2) if args.ros2 is not None else None,
-                publish_truth=not args.no_truth,
-                latency_min_robots=args.latency_min_robots,
+                lockstep_timeout=opts.lockstep_timeout,
+                supervised=opts.supervised,
+                ros2=scarab_config(opts.ros2) if opts.ros2 is not None else None,
+                publish_truth=not opts.no_truth,
+                latency_min_robots=opts.latency_min_robots,
             ),
             links=_links(sc) if sc.clock == "lockstep" else None,
         )
@@ -77,29 +83,38 @@ def _world(args: argparse.Namespace) -> int:
         try:
             server.run(stop)
         finally:
-            if args.latency_report:
-                Path(args.latency_report).write_text(json.dumps(server.meter.report()))
+            if opts.latency_report:
+                Path(opts.latency_report).write_text(json.dumps(server.meter.report()))
     return 0
 
 
 def _tracker(args: argparse.Namespace) -> int:
+    from swarm.run.role_spec import TrackerOptions
     from swarm.sim.floor import world_info
     from swarm.sim.tracker import TrackerBridge
 
-    configure("tracker", level=args.log_level)
-    sc = scenario_from(args)
+    spec, opts = role_spec(args, TrackerOptions)
+    configure("tracker", level=spec.log_level)
+    sc = _scenario(spec)
     info = world_info(sc.shape(), sc.params().robot_radius, "realtime", sc.seed)
-    with bus.role_session(args.connect, "tracker") as (session, stop):
+    with bus.role_session(spec.connect, "tracker") as (session, stop):
         bridge = TrackerBridge(
             session,
-            bus.Keys(args.run),
-            scarab_config(args.ros2),
+            bus.Keys(spec.run),
+            scarab_config(opts.ros2),
             info,
-            rate=args.rate,
-            smoothing=args.smoothing,
+            rate=opts.rate,
+            smoothing=opts.smoothing,
         )
         bridge.run(stop)
     return 0
+
+
+def _scenario(spec: RoleSpec) -> Scenario:
+    """The spec's scenario, or the default one when it gives none."""
+    from swarm.scenario.config import Scenario
+
+    return spec.scenario if spec.scenario is not None else Scenario()
 
 
 def _links(sc: Scenario) -> Links | None:
@@ -116,26 +131,27 @@ def _links(sc: Scenario) -> Links | None:
 
 def _agent(args: argparse.Namespace) -> int:
     from swarm.agent import Agent
-    from swarm.scenario.config import Scenario
+    from swarm.run.role_spec import AgentOptions
 
-    key = args.key or uuid.uuid4().hex[:10]
-    configure("agent", key, args.log_level)
-    sc = Scenario(**{}) if not args.scenario else scenario_from(args)
-    params = sc.params()
-    with bus.role_session(args.connect, f"agent {key}") as (session, stop):
-        if args.hal == "simulated":
+    spec, opts = role_spec(args, AgentOptions)
+    key = opts.key or uuid.uuid4().hex[:10]
+    configure("agent", key, spec.log_level)
+    sc = _scenario(spec)
+    keys = bus.Keys(spec.run)
+    with bus.role_session(spec.connect, f"agent {key}") as (session, stop):
+        if opts.hal == "simulated":
             from swarm.hal.simulated import SimulatedHAL
 
-            hal: RobotHAL = SimulatedHAL(session, bus.Keys(args.run), key)
+            hal: RobotHAL = SimulatedHAL(session, keys, key)
         else:
             from swarm.hal.scarab import ScarabHAL
 
-            hal = ScarabHAL(session, bus.Keys(args.run), key, scarab_config(args.hal_config))
+            hal = ScarabHAL(session, keys, key, scarab_config(opts.hal_config))
         agent = Agent(
             session,
-            bus.Keys(args.run),
+            keys,
             hal,
-            params,
+            sc.params(),
             state_cells=sc.state_cells,
             links=_links(sc),
             clock=sc.clock,
@@ -150,43 +166,47 @@ def _agent(args: argparse.Namespace) -> int:
 def _supervisor(args: argparse.Namespace) -> int:
     from swarm.agent_core import STALE_PERIODS
     from swarm.protocol.link import link_report
+    from swarm.run.role_spec import SupervisorOptions
     from swarm.supervisor.node import Supervisor
     from swarm.supervisor.report import write_report, write_trace
     from swarm.supervisor.setup import supervisor_setup
 
-    configure("supervisor", level=args.log_level)
-    sc = scenario_from(args)
-    with bus.role_session(args.connect, "supervisor") as (session, stop):
+    spec, opts = role_spec(args, SupervisorOptions)
+    configure("supervisor", level=spec.log_level)
+    sc = _scenario(spec)
+    with bus.role_session(spec.connect, "supervisor") as (session, stop):
         sup = Supervisor(
             session,
-            bus.Keys(args.run),
+            bus.Keys(spec.run),
             supervisor_setup(sc),
-            autostart=not args.wait_start,
-            trace=bool(args.trace),
+            autostart=not opts.wait_start,
+            trace=bool(opts.trace),
         )
 
         def report() -> None:
-            if args.report:
+            if opts.report:
                 results = sup.results()
                 if sc.link != "off":  # what the robots' ends of the link model counted
                     results["link"] = link_report(
                         sc.link_config(), STALE_PERIODS * sc.dt, sup.robots_link()
                     )
-                write_report(Path(args.report), sc, results)
-            if args.trace and sup.core.trace is not None:
-                write_trace(Path(args.trace), sup.core.trace)
+                write_report(Path(opts.report), sc, results)
+            if opts.trace and sup.core.trace is not None:
+                write_trace(Path(opts.trace), sup.core.trace)
 
-        sup.run(stop, linger=1.0 if args.exit_when_done else float("inf"), on_done=report)
+        sup.run(stop, linger=1.0 if opts.exit_when_done else float("inf"), on_done=report)
         report()
     return 0
 
 
 def _dashboard(args: argparse.Namespace) -> int:
     from dashboard.app import Dashboard
+    from swarm.run.role_spec import DashboardOptions
 
-    configure("dashboard", level=args.log_level)
-    with bus.role_session(args.connect, "dashboard") as (session, stop):
-        Dashboard(session, bus.Keys(args.run), host=args.host, port=args.port).run(stop)
+    spec, opts = role_spec(args, DashboardOptions, scenario=False)
+    configure("dashboard", level=spec.log_level)
+    with bus.role_session(spec.connect, "dashboard") as (session, stop):
+        Dashboard(session, bus.Keys(spec.run), host=opts.host, port=opts.port).run(stop)
     return 0
 
 
@@ -206,6 +226,7 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
         " --listen and --peer go over it",
     )
     p.add_argument("--log-level", default="INFO")
+    spec_option(p)
     p.set_defaults(handler=_router)
 
     p = sub.add_parser("world", help="run the physics world server")
@@ -245,6 +266,7 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
         help="a robot whose liveliness token goes: its body is removed (default) or stays, "
         "stopped by the motor watchdog (default with --ros2, as a real robot would)",
     )
+    spec_option(p)
     p.set_defaults(handler=_world)
 
     p = sub.add_parser(
@@ -259,6 +281,7 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
         default=0.0,
         help="report the object's position averaged over this many seconds (noisy trackers)",
     )
+    spec_option(p)
     p.set_defaults(handler=_tracker)
 
     p = sub.add_parser("agent", help="run one robot's agent")
@@ -269,6 +292,7 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
         help="scarab: the robot's ROS 2 config (TOML: namespace, [ros2], [topics], [limits])",
     )
     p.add_argument("--key", help="bus key (default: random)")
+    spec_option(p)
     p.set_defaults(handler=_agent)
 
     p = sub.add_parser("supervisor", help="run the supervisor")
@@ -277,10 +301,12 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trace", help="write the per-tick trace (JSON) here at the end")
     p.add_argument("--wait-start", action="store_true", help="start idle; wait for a start flag")
     p.add_argument("--exit-when-done", action="store_true")
+    spec_option(p)
     p.set_defaults(handler=_supervisor)
 
     p = sub.add_parser("dashboard", help="run the web dashboard for a run")
     common_options(p, scenario=False)
     p.add_argument("--host", default="127.0.0.1")
     p.add_argument("--port", type=int, default=8080)
+    spec_option(p)
     p.set_defaults(handler=_dashboard)

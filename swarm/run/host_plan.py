@@ -8,12 +8,13 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import msgspec
 
 from swarm.protocol import bus, security, zenoh_config
 from swarm.run.processes import free_port
+from swarm.run.role_spec import HalKind
 from swarm.scenario.config import Scenario
 
 ROLES = ("router", "world", "tracker", "supervisor", "agents", "dashboard")
@@ -29,7 +30,7 @@ class HostFile(msgspec.Struct, forbid_unknown_fields=True):
     peers: list[str] | msgspec.UnsetType = msgspec.UNSET
     connect: str | msgspec.UnsetType = msgspec.UNSET
     robot_keys: list[str] | msgspec.UnsetType = msgspec.UNSET
-    hal: Literal["simulated", "scarab"] | msgspec.UnsetType = msgspec.UNSET
+    hal: HalKind | msgspec.UnsetType = msgspec.UNSET
     hal_config: str | msgspec.UnsetType = msgspec.UNSET
     ros2_config: str | msgspec.UnsetType = msgspec.UNSET
     scenario: str | msgspec.UnsetType = msgspec.UNSET
@@ -48,7 +49,7 @@ class HostPlan:
     peers: list[str]  # other hosts' routers that ours connects to
     connect: str  # where this host's processes connect
     robot_keys: list[str]
-    hal: str = "simulated"
+    hal: HalKind = "simulated"
     hal_config: str | None = None
     ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
     tracker_smoothing: float = 0.0

@@ -22,8 +22,20 @@ from swarm.protocol import bus
 from swarm.protocol.messages import LauncherCommand, TaskStatus, WorldCommand, encode
 from swarm.run.host_plan import HostPlan, UpOptions, host_plan
 from swarm.run.processes import ProcessGroup
+from swarm.run.role_spec import (
+    AgentOptions,
+    DashboardOptions,
+    RecordOptions,
+    RoleOptions,
+    RoleSpec,
+    RouterOptions,
+    SupervisorOptions,
+    TrackerOptions,
+    WorldOptions,
+    write_spec,
+)
 from swarm.scenario.config import Scenario
-from swarm.scenario.faults import Fault, FaultSchedule
+from swarm.scenario.faults import FaultSchedule
 from swarm.supervisor.report import summary
 
 log = logging.getLogger("swarm.launcher")
@@ -64,69 +76,75 @@ class StatusBoard:
 
 
 def dashboard_args(endpoint: str, run: str, port: int) -> list[str]:
-    """`swarm dashboard` for one run on one port."""
+    """`swarm dashboard` for one run on one port, as a person would type it."""
     return ["dashboard", "--connect", endpoint, "--run", run, "--port", str(port)]
 
 
 @dataclass(frozen=True)
 class RoleCommands:
-    """Each role's `swarm` command line for one host plan, made here only; tests parse every one
-    with the real parser (`swarm.cli.build_parser`)."""
+    """Each role process's spec for one host plan, made here only and written to
+    FOLDER/specs/NAME.json; the process starts as `swarm ROLE --spec FILE`
+    (swarm/run/role_spec.py)."""
 
     plan: HostPlan
     options: UpOptions
-    scenario: Path  # the run's scenario file, which every role reads
+    scenario: Scenario
     report: Path
-    faults: tuple[Fault, ...] = ()  # the scenario's faults (the world keeps bodies)
+    folder: Path  # the run's folder
 
-    def _common(self) -> list[str]:
+    def spec(self, options: RoleOptions, scenario: bool = True) -> RoleSpec:
+        """The spec of a process with these role options on this host."""
+        return RoleSpec(
+            options=options,
+            connect=self.plan.connect,
+            run=self.plan.run,
+            scenario=self.scenario if scenario else None,
+        )
+
+    def argv(self, name: str, spec: RoleSpec) -> list[str]:
+        """`swarm ROLE --spec FILE` for the process `name`, its spec written to FILE."""
+        return [spec.role, "--spec", str(write_spec(self.folder / "specs" / f"{name}.json", spec))]
+
+    def router(self) -> RoleSpec:
+        return self.spec(RouterOptions(listen=self.plan.listen, peer=self.plan.peers), False)
+
+    def record(self, bag: Path) -> RoleSpec:
+        return self.spec(RecordOptions(out=str(bag)), False)
+
+    def world(self) -> RoleSpec:
         plan = self.plan
-        return ["--connect", plan.connect, "--run", plan.run, "--scenario", str(self.scenario)]
+        ros2 = (plan.ros2_config or plan.hal_config or "") if plan.hal == "scarab" else None
+        # A killed robot's body stays on the floor when a fault says so.
+        keep = any(f.body == "stays" for f in self.scenario.faults)
+        return self.spec(
+            WorldOptions(supervised=True, ros2=ros2, departed="keep" if keep else None)
+        )
 
-    def router(self) -> list[str]:
-        argv = ["router"]
-        for endpoint in self.plan.listen:
-            argv += ["--listen", endpoint]
-        for peer in self.plan.peers:
-            argv += ["--peer", peer]
-        return argv
-
-    def record(self, bag: Path) -> list[str]:
-        return ["record", "--connect", self.plan.connect, "--run", self.plan.run, "--out", str(bag)]
-
-    def world(self) -> list[str]:
-        argv = ["world", *self._common(), "--supervised"]
-        if any(f.body == "stays" for f in self.faults):
-            argv += ["--departed", "keep"]  # a killed robot's body stays on the floor
-        if self.plan.hal == "scarab":
-            ros2_config = self.plan.ros2_config or self.plan.hal_config
-            argv += ["--ros2", *([ros2_config] if ros2_config else [])]
-        return argv
-
-    def tracker(self) -> list[str]:
-        argv = ["tracker", *self._common(), "--smoothing", str(self.plan.tracker_smoothing)]
+    def tracker(self) -> RoleSpec:
         config = self.plan.ros2_config or self.plan.hal_config
-        return argv + (["--ros2", config] if config else [])
+        return self.spec(TrackerOptions(ros2=config, smoothing=self.plan.tracker_smoothing))
 
-    def supervisor(self, exit_when_done: bool) -> list[str]:
-        argv = ["supervisor", *self._common(), "--report", str(self.report)]
-        if self.options.trace:
-            argv += ["--trace", str(Path(self.options.trace).resolve())]
-        if exit_when_done:
-            argv.append("--exit-when-done")
-        if self.options.wait_start:
-            argv.append("--wait-start")
-        return argv
+    def supervisor(self, exit_when_done: bool) -> RoleSpec:
+        trace = self.options.trace
+        return self.spec(
+            SupervisorOptions(
+                report=str(self.report),
+                trace=str(Path(trace).resolve()) if trace else None,
+                wait_start=self.options.wait_start,
+                exit_when_done=exit_when_done,
+            )
+        )
 
-    def agent(self, key: str) -> list[str]:
-        argv = ["agent", *self._common(), "--key", key]
-        if self.plan.hal == "scarab":
-            argv += ["--hal", "scarab"]
-            argv += ["--hal-config", self.plan.hal_config] if self.plan.hal_config else []
-        return argv
+    def agent(self, key: str) -> RoleSpec:
+        plan = self.plan
+        scarab = plan.hal == "scarab"
+        options = AgentOptions(
+            key=key, hal=plan.hal, hal_config=plan.hal_config if scarab else None
+        )
+        return self.spec(options)
 
-    def dashboard(self) -> list[str]:
-        return dashboard_args(self.plan.connect, self.plan.run, self.options.dashboard_port)
+    def dashboard(self) -> RoleSpec:
+        return self.spec(DashboardOptions(port=self.options.dashboard_port), False)
 
 
 class Launch:
@@ -137,10 +155,8 @@ class Launch:
         self.roles = plan.roles
         self.folder = Path(options.runs_dir) / plan.run
         self.folder.mkdir(parents=True, exist_ok=True)
-        self.sc_path = self.folder / "scenario.json"
-        self.sc_path.write_text(json.dumps(sc.as_dict(), indent=2))
         self.report = Path(options.report) if options.report else self.folder / "report.json"
-        self.commands = RoleCommands(plan, options, self.sc_path, self.report, sc.faults)
+        self.commands = RoleCommands(plan, options, sc, self.report, self.folder)
         # Without a dashboard nobody can stop the run but the task's end.
         self.exit_when_done = options.exit_when_done or "dashboard" not in self.roles
         self.group = ProcessGroup(self.folder)
@@ -167,7 +183,7 @@ class Launch:
         session = None
         try:
             if "router" in self.roles:
-                self.group.start("router", self.commands.router(), env=plan.env("router"))
+                self._start("router", self.commands.router(), plan.env("router"))
             if plan.env("launcher"):
                 os.environ.update(plan.env("launcher") or {})  # this process's own session
             session = bus.open_client(plan.connect, "up")
@@ -191,35 +207,37 @@ class Launch:
             self.requests.append(msg)
 
     def _start_roles(self) -> None:
-        plan, roles, group, commands = self.plan, self.roles, self.group, self.commands
+        plan, roles, commands = self.plan, self.roles, self.commands
         bag = self.folder / "bag"
         # One bag per run: the host that runs the supervisor records it (a lab has one).
         if self.options.record and "supervisor" in roles and not bag.exists():
-            group.start("record", commands.record(bag), env=plan.env("launcher"))
+            self._start("record", commands.record(bag), plan.env("launcher"))
             deadline = time.monotonic() + 10.0  # it subscribes, then opens the bag's folder
             while not bag.exists() and time.monotonic() < deadline:
                 time.sleep(0.05)
             print(f"recording: {bag}", flush=True)
         if "world" in roles:
-            group.start("world", commands.world(), env=plan.env("world"))
+            self._start("world", commands.world(), plan.env("world"))
         if "tracker" in roles:
-            group.start("tracker", commands.tracker(), env=plan.env("tracker"))
+            self._start("tracker", commands.tracker(), plan.env("tracker"))
         if "supervisor" in roles:
-            group.start(
-                "supervisor",
-                commands.supervisor(self.exit_when_done),
-                env=plan.env("supervisor"),
+            self._start(
+                "supervisor", commands.supervisor(self.exit_when_done), plan.env("supervisor")
             )
         for key in plan.robot_keys if "agents" in roles else []:
             self._add_agent(key)
         if "dashboard" in roles:
-            group.start("dashboard", commands.dashboard(), env=plan.env("dashboard"))
+            self._start("dashboard", commands.dashboard(), plan.env("dashboard"))
             print(f"dashboard: http://127.0.0.1:{self.options.dashboard_port}", flush=True)
+
+    def _start(self, name: str, spec: RoleSpec, env: dict[str, str] | None) -> None:
+        """Start one process from its spec (written to FOLDER/specs/NAME.json)."""
+        self.group.start(name, self.commands.argv(name, spec), env=env)
 
     def _add_agent(self, key: str | None = None) -> None:
         name = f"agent-{len(self.agents):03d}"
         key = key or bus.robot_key(len(self.agents))
-        self.group.start(name, self.commands.agent(key), env=self.plan.env("agents", key))
+        self._start(name, self.commands.agent(key), self.plan.env("agents", key))
         self.agents.append(name)
         self.agent_keys[key] = name
 
@@ -255,12 +273,12 @@ class Launch:
             log.warning("object change refused: %s", exc)
             return
         self.sc = changed
-        self.sc_path.write_text(json.dumps(changed.as_dict(), indent=2))
+        self.commands = replace(self.commands, scenario=changed)
         self.group.stop(["world", "supervisor"])
-        self.group.start("world", self.commands.world(), env=self.plan.env("world"))
+        self._start("world", self.commands.world(), self.plan.env("world"))
         if "supervisor" in self.roles:
-            argv = self.commands.supervisor(self.exit_when_done)
-            self.group.start("supervisor", argv, env=self.plan.env("supervisor"))
+            spec = self.commands.supervisor(self.exit_when_done)
+            self._start("supervisor", spec, self.plan.env("supervisor"))
         print(f"object is now {changed.object}", flush=True)
 
     def _watch(self, stop: threading.Event) -> None:

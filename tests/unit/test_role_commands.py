@@ -1,50 +1,78 @@
-"""`swarm up`'s child command lines (swarm/run/launcher.py) are made in one place and parsed by
-the real parser: an option renamed in swarm/cli/ fails here, not in a lab."""
+"""`swarm up`'s children start from typed role specs (swarm/run/role_spec.py) made in one place
+(swarm/run/launcher.py): each is written, started as `swarm ROLE --spec FILE`, and read back by
+the real parser and the role's own loader; an option renamed fails here, not in a lab."""
 
+import json
 from pathlib import Path
 
 import pytest
 
 from swarm.cli import build_parser
+from swarm.cli.options import role_spec
+from swarm.run import role_spec as rs
 from swarm.run.host_plan import UpOptions, host_plan
 from swarm.run.launcher import RoleCommands
 from swarm.scenario.config import Scenario
+from swarm.scenario.faults import Fault
 
-SC = Path("/runs/lab/scenario.json")
 REPORT = Path("/runs/lab/report.json")
+OPTIONS = {
+    "router": rs.RouterOptions,
+    "world": rs.WorldOptions,
+    "tracker": rs.TrackerOptions,
+    "agent": rs.AgentOptions,
+    "supervisor": rs.SupervisorOptions,
+    "dashboard": rs.DashboardOptions,
+    "record": rs.RecordOptions,
+}
 
 
-def _commands(options: UpOptions) -> RoleCommands:
-    plan = host_plan(options, Scenario(robots=3), {})
-    return RoleCommands(plan, options, SC, REPORT)
+def _commands(options: UpOptions, folder: Path, sc: Scenario | None = None) -> RoleCommands:
+    sc = sc or Scenario(robots=3)
+    return RoleCommands(host_plan(options, sc, {}), options, sc, REPORT, folder)
 
 
 def _parse(argv: list[str]):
     return build_parser().parse_args(argv)
 
 
-def test_every_role_of_a_simulated_host_parses_with_what_it_was_given():
+def _started(commands: RoleCommands, name: str, spec: rs.RoleSpec):
+    """What the process `name` reads when started from `spec` as the launcher starts it."""
+    argv = commands.argv(name, spec)
+    assert argv[1:] == ["--spec", str(commands.folder / "specs" / f"{name}.json")]
+    read, options = role_spec(_parse(argv), OPTIONS[argv[0]])
+    assert read == spec
+    return read, options
+
+
+def test_every_role_of_a_simulated_host_starts_from_what_it_was_given(tmp_path):
     options = UpOptions(run="lab", listen=["tcp/127.0.0.1:7999"], trace="t.json", wait_start=True)
-    commands = _commands(options)
-    router = _parse(commands.router())
+    sc = Scenario(robots=3, faults=(Fault("kill", 1, 2.0),), link="wifi-lab")
+    commands = _commands(options, tmp_path, sc)
+    _, router = _started(commands, "router", commands.router())
     assert router.listen == ["tcp/127.0.0.1:7999"] and not router.peer
-    for argv in (commands.world(), commands.supervisor(True), commands.agent("r002")):
-        args = _parse(argv)
-        assert (args.connect, args.run, args.scenario) == ("tcp/127.0.0.1:7999", "lab", str(SC))
-    assert _parse(commands.world()).supervised
-    sup = _parse(commands.supervisor(exit_when_done=True))
+    for name, spec in (
+        ("world", commands.world()),
+        ("supervisor", commands.supervisor(True)),
+        ("agent-000", commands.agent("r002")),
+    ):
+        read, _ = _started(commands, name, spec)
+        assert (read.connect, read.run, read.scenario) == ("tcp/127.0.0.1:7999", "lab", sc)
+    _, world = _started(commands, "world", commands.world())
+    assert world.supervised and world.departed == "keep"  # a killed robot's body stays
+    _, sup = _started(commands, "supervisor", commands.supervisor(exit_when_done=True))
     assert sup.report == str(REPORT) and sup.exit_when_done and sup.wait_start
     assert sup.trace == str(Path("t.json").resolve())
-    assert not _parse(commands.supervisor(exit_when_done=False)).exit_when_done
-    agent = _parse(commands.agent("r002"))
+    assert not commands.supervisor(exit_when_done=False).options.exit_when_done
+    _, agent = _started(commands, "agent-000", commands.agent("r002"))
     assert agent.key == "r002" and agent.hal == "simulated"
-    dash = _parse(commands.dashboard())
-    assert (dash.run, dash.port) == ("lab", 8080)
-    record = _parse(commands.record(Path("/runs/lab/bag")))
-    assert record.out == "/runs/lab/bag" and record.run == "lab"
+    dash, dash_options = _started(commands, "dashboard", commands.dashboard())
+    assert (dash.run, dash_options.port, dash.scenario) == ("lab", 8080, None)
+    record, record_options = _started(commands, "record", commands.record(Path("/runs/lab/bag")))
+    assert record_options.out == "/runs/lab/bag" and record.run == "lab"
 
 
-def test_a_scarab_host_gives_its_ros2_configs_to_world_tracker_and_agents():
+def test_a_scarab_host_gives_its_ros2_configs_to_world_tracker_and_agents(tmp_path):
     options = UpOptions(
         run="lab",
         roles=["router", "tracker", "supervisor", "agents"],
@@ -53,13 +81,51 @@ def test_a_scarab_host_gives_its_ros2_configs_to_world_tracker_and_agents():
         hal_config="/etc/robot.toml",
         tracker_smoothing=2.0,
     )
-    commands = _commands(options)
-    assert _parse(commands.router()).peer == ["tcp/10.0.0.2:7447"]
-    agent = _parse(commands.agent("r01"))
+    commands = _commands(options, tmp_path)
+    assert commands.router().options.peer == ["tcp/10.0.0.2:7447"]
+    _, agent = _started(commands, "agent-000", commands.agent("r01"))
     assert agent.hal == "scarab" and agent.hal_config == "/etc/robot.toml"
-    tracker = _parse(commands.tracker())
+    _, tracker = _started(commands, "tracker", commands.tracker())
     assert tracker.ros2 == "/etc/robot.toml" and tracker.smoothing == 2.0
-    assert _parse(commands.world()).ros2 == "/etc/robot.toml"
+    assert commands.world().options.ros2 == "/etc/robot.toml"
+
+
+def test_a_role_run_by_hand_gets_the_same_spec_from_its_flags(tmp_path):
+    argv = ["world", "--connect", "tcp/127.0.0.1:7999", "--run", "lab", "--robots", "3"]
+    by_hand, options = role_spec(_parse([*argv, "--supervised"]), rs.WorldOptions)
+    assert options.supervised and by_hand.scenario == Scenario(robots=3)
+    written = rs.write_spec(tmp_path / "world.json", by_hand)
+    assert role_spec(_parse(["world", "--spec", str(written)]), rs.WorldOptions)[0] == by_hand
+
+
+@pytest.mark.parametrize(
+    ("content", "error"),
+    [
+        ("{", "role spec"),  # not JSON
+        ('{"options": {"role": "world", "arena": "wide"}}', r"\$.options.arena"),
+        ('{"options": {"role": "world", "speed": 3}}', "speed"),  # no such option
+        ('{"options": {"role": "agent"}}', "the agent's, not the world's"),
+        ('{"options": {"role": "world"}, "scenario": {"robots": -1}}', "robots must be >= 0"),
+        (
+            '{"options": {"role": "world"}, "scenario": {"controller": {"gain_orbit": -1}}}',
+            "gain_orbit",
+        ),
+    ],
+)
+def test_a_bad_spec_file_is_refused_naming_the_file_and_the_fault(tmp_path, content, error):
+    path = tmp_path / "spec.json"
+    path.write_text(content)
+    with pytest.raises(ValueError, match=error) as caught:
+        role_spec(_parse(["world", "--spec", str(path)]), rs.WorldOptions)
+    assert str(path) in str(caught.value)
+
+
+def test_a_spec_and_flags_together_are_refused(tmp_path):
+    spec = rs.RoleSpec(options=rs.WorldOptions(), scenario=Scenario())
+    path = rs.write_spec(tmp_path / "w.json", spec)
+    with pytest.raises(ValueError, match="--robots"):
+        role_spec(_parse(["world", "--spec", str(path), "--robots", "4"]), rs.WorldOptions)
+    assert json.loads(path.read_text())["options"]["role"] == "world"
 
 
 def test_options_from_the_command_line_reach_the_plan():
