@@ -3,7 +3,9 @@ readings), and the checks its inputs share."""
 
 from __future__ import annotations
 
+import functools
 import math
+import typing
 from dataclasses import asdict, dataclass, fields
 from typing import Literal
 
@@ -234,21 +236,7 @@ class ControllerParams:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"ControllerParams.{name} must be an int >= 1, got {value}")
-        choices = {
-            "quorum_neighbour_test": ("surface", "centre"),
-            "quorum_gap_rule": ("element", "widest"),
-            "spacing_neighbours": ("quorum", "ring", "ends"),
-            "beta0_rule": ("centred", "origin"),
-            "pair_field_at": ("neighbour", "self"),
-            "n_min_rule": ("eq15", "chord"),
-            "adjacent_rule": ("same_sign", "literal", "tangent"),
-            "cage_radius_rule": ("enclosing", "eq3"),
-            "element_radius_rule": ("r+l", "r"),
-            "contact_guard_rule": ("stop", "project"),
-            "endgame": ("off", "integral"),
-            "endgame_cap": ("offset", "object"),
-        }
-        for name, allowed in choices.items():
+        for name, allowed in _choices().items():  # each switch's readings, from its Literal
             if getattr(self, name) not in allowed:
                 raise ValueError(
                     f"ControllerParams.{name} must be one of {allowed}, got {getattr(self, name)!r}"
@@ -301,6 +289,17 @@ class ControllerParams:
             return msgspec.convert(values, cls)
         except msgspec.ValidationError as exc:
             raise ValueError(f"ControllerParams: {exc}") from exc
+
+
+@functools.cache
+def _choices() -> dict[str, tuple[str, ...]]:
+    """The switches of `ControllerParams` (its `Literal` fields) and the readings each allows."""
+    hints = typing.get_type_hints(ControllerParams)
+    return {
+        name: typing.get_args(hint)
+        for name, hint in hints.items()
+        if typing.get_origin(hint) is typing.Literal
+    }
 
 
 def finite_point(x: Array, name: str) -> Array:
