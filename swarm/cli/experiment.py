@@ -7,7 +7,6 @@ import argparse
 import json
 import signal
 import sys
-from dataclasses import fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -34,7 +33,7 @@ def _settings(items: list[str] | None) -> tuple[dict[str, object], dict[str, obj
     """`--set NAME=VALUE` items as (controller parameters, scenario keys)."""
     from swarm.scenario.config import Scenario
 
-    scenario_fields = {f.name for f in fields(Scenario)}
+    scenario_fields = set(Scenario.__struct_fields__)
     controller: dict[str, object] = {}
     scenario: dict[str, object] = {}
     for item in items or []:

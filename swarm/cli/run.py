@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from swarm.cli.options import common_options, scenario_from
@@ -18,7 +17,7 @@ def _run(args: argparse.Namespace) -> int:
     from swarm.supervisor.report import summary, write_report, write_trace
 
     configure("run", level=args.log_level)
-    sc = replace(scenario_from(args), clock="lockstep")
+    sc = scenario_from(args).replace(clock="lockstep")
     sc.check_team()
     writer = None
     if args.record:

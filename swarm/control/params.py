@@ -6,7 +6,6 @@ from __future__ import annotations
 import functools
 import math
 import typing
-from dataclasses import asdict, dataclass, fields
 from typing import Literal
 
 import msgspec
@@ -18,11 +17,11 @@ from swarm.control.modes import Mode
 Array = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
-class ControllerParams:
+class ControllerParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True):
     """Every tunable of the controller, with docs/CONTROLLER.md's defaults and every [A#] switch.
 
-    Frozen and serialisable (`as_dict`) so a run report records exactly what ran.
+    Frozen and serialisable (`as_dict`) so a run report records exactly what ran; checked
+    whenever made (`__post_init__`), from code or from a mapping (`from_dict`).
     """
 
     # Robot (SCARAB): fender radius r, offset l of the regulated point P (Fig. 4).
@@ -275,13 +274,17 @@ class ControllerParams:
         return self.gain_orbit
 
     def as_dict(self) -> dict[str, object]:
-        return asdict(self)
+        return msgspec.structs.asdict(self)
+
+    def replace(self, **changes: object) -> ControllerParams:
+        """A copy with `changes` (checked as any new parameters are)."""
+        return msgspec.structs.replace(self, **changes)
 
     @classmethod
     def from_dict(cls, values: dict[str, object]) -> ControllerParams:
         """Build from a mapping (a scenario's [controller] table, a results file's record): an
         unknown name, a value of the wrong type or out of range is an error that names it."""
-        known = {f.name for f in fields(cls)}
+        known = set(cls.__struct_fields__)
         unknown = set(values) - known
         if unknown:
             raise ValueError(f"ControllerParams: unknown parameter(s) {sorted(unknown)}")

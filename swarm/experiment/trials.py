@@ -13,7 +13,7 @@ import hashlib
 import json
 import math
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from swarm.control.params import ControllerParams
@@ -304,7 +304,7 @@ def sweep_trials(
     """E3: Table II's setup at a few team sizes for each value of one controller parameter, or
     of one scenario key (E4: `link`, the link model's presets)."""
     out = []
-    keys = {f.name for f in fields(Scenario)} - {"controller"}
+    keys = set(Scenario.__struct_fields__) - {"controller"}
     for value in values:
         params, extra = {**(controller or {})}, {**(scenario or {})}
         (extra if parameter in keys else params)[parameter] = value

@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,8 +38,7 @@ class HostFile(msgspec.Struct, forbid_unknown_fields=True):
     security: dict[str, str] | msgspec.UnsetType = msgspec.UNSET
 
 
-@dataclass
-class HostPlan:
+class HostPlan(msgspec.Struct, kw_only=True):
     """What `swarm up` runs on this host: which roles, which robots, and where they connect."""
 
     run: str
@@ -55,7 +53,7 @@ class HostPlan:
     tracker_smoothing: float = 0.0
     # Role (router, world, tracker, supervisor, dashboard, launcher, agents) → security file;
     # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/protocol/security.py).
-    security: dict[str, str] = field(default_factory=dict)
+    security: dict[str, str] = {}
 
     def env(self, role: str, key: str = "") -> dict[str, str] | None:
         """The environment that gives one process its own credential, if any."""
@@ -87,8 +85,7 @@ def load_host_config(path: str | Path) -> dict[str, Any]:
     return data
 
 
-@dataclass(frozen=True)
-class UpOptions:
+class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
     """What `swarm up` was asked on its command line; None (or empty) leaves a plan's key to the
     host file, then to the default (every role, on loopback)."""
 
@@ -114,32 +111,20 @@ class UpOptions:
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> UpOptions:
-        """The options of `swarm up`'s parser (swarm/cli/up.py), by name."""
+        """The options of `swarm up`'s parser (swarm/cli/up.py): each field from the flag of
+        its name, but the comma-separated lists, `--run`'s default and `--no-record`."""
 
         def listed(value: str | None) -> list[str] | None:
             return [v.strip() for v in value.split(",") if v.strip()] if value else None
 
-        return cls(
+        given = {name: getattr(args, name) for name in cls.__struct_fields__ if hasattr(args, name)}
+        given.update(
             run=None if args.run == "demo" else args.run,  # "demo": --run's default
             roles=listed(args.roles),
-            listen=args.listen,
-            peers=args.peers,
-            connect=args.connect,
             robot_keys=listed(args.robot_keys),
-            hal=args.hal,
-            hal_config=args.hal_config,
-            ros2_config=args.ros2_config,
-            tracker_smoothing=args.tracker_smoothing,
-            port=args.port,
-            no_dashboard=args.no_dashboard,
-            dashboard_port=args.dashboard_port,
-            runs_dir=args.runs_dir,
-            report=args.report,
-            trace=args.trace,
             record=not args.no_record,
-            exit_when_done=args.exit_when_done,
-            wait_start=args.wait_start,
         )
+        return cls(**given)
 
 
 def host_plan(options: UpOptions, sc: Scenario, host: dict[str, Any]) -> HostPlan:

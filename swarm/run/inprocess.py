@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from typing import Any
 
 import msgspec
@@ -76,7 +75,7 @@ def run_inprocess(
     scan): what `swarm run --record` writes into a bag.
     """
     wall0 = time.monotonic()
-    sc = replace(sc, clock="lockstep")
+    sc = sc.replace(clock="lockstep")
     params = sc.params()
     world, spawn = build_world(sc)
     names = robot_keys(sc.robots) if keys is None else list(keys)

@@ -264,7 +264,7 @@ class Launch:
             log.warning("object change refused: only before the start (phase %s)", phase)
             return
         try:
-            changed = replace(self.sc, object=name)
+            changed = self.sc.replace(object=name)
             if changed.robots:
                 changed.check_team()
             else:

@@ -12,7 +12,7 @@ import json
 import math
 import tomllib
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -52,8 +52,10 @@ ESCAPE_VERDICTS = ("failure", "count")
 ESCAPE_TESTS = ("moved", "left")
 
 
-@dataclass(frozen=True)
-class Scenario:
+class Scenario(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=True, dict=True):
+    """One run: what it puts on the floor and asks of the swarm (every key of a scenario file).
+    Checked whenever made (`__post_init__`); its shape, parameters and cage resolved once."""
+
     object: str = "torus"
     object_mass: float | None = None
     object_friction: float | None = None
@@ -74,7 +76,7 @@ class Scenario:
     amplitude: float = 0.5
     wavelength: float = 3.0
     heading: float = 0.0
-    points: list[tuple[float, float]] = field(default_factory=list)
+    points: list[tuple[float, float]] = msgspec.field(default_factory=list)
     tracker_sigma_xy: float = 0.025
     tracker_sigma_theta_deg: float = 5.0
     laser_beams: int = 61
@@ -100,7 +102,7 @@ class Scenario:
     # The link model (swarm/protocol/link.py): a preset's name ("off", "wifi-lab", "wifi-busy",
     # "wifi-bad") or a table with a `preset` and overrides (`state = {delay_ms = 50}`).
     link: str | dict[str, Any] = "off"
-    controller: dict[str, Any] = field(default_factory=dict)
+    controller: dict[str, Any] = msgspec.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.robots < 0:
@@ -127,7 +129,7 @@ class Scenario:
                 "scenario: global_closure_hysteresis must be >= 0 (m), "
                 f"got {self.global_closure_hysteresis}"
             )
-        object.__setattr__(self, "faults", parse_faults(self.faults, self.robots))
+        msgspec.structs.force_setattr(self, "faults", parse_faults(self.faults, self.robots))
         parse_link(self.link)
         if self.escape_test not in ESCAPE_TESTS:
             raise ValueError(
@@ -186,7 +188,7 @@ class Scenario:
         if params.beta0_rule == "origin":  # β0 about the world origin: add where c(t) goes
             reach += math.hypot(self.object_x, self.object_y) + self._path_reach()
         r0 = max(WORKSPACE_FLOOR, reach)
-        return params if r0 == params.workspace_radius else replace(params, workspace_radius=r0)
+        return params if r0 == params.workspace_radius else params.replace(workspace_radius=r0)
 
     def cage(self) -> Cage:
         """The cage every robot computes from the task for these parameters (eqs 3, 15, 16)."""
@@ -241,7 +243,14 @@ class Scenario:
             )
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """Every key, nested values as plain data (a run report's `scenario`)."""
+        data = msgspec.structs.asdict(self)
+        data["faults"] = tuple(asdict(f) for f in self.faults)
+        return data
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with `changes` (checked as any new scenario is)."""
+        return msgspec.structs.replace(self, **changes)
 
 
 def load_object(path: Path) -> ObjectShape:
@@ -272,7 +281,7 @@ def load_scenario(path: Path, **overrides: Any) -> Scenario:
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (OSError, tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"scenario file {path}: {exc}") from exc
-    known = {f.name for f in fields(Scenario)}
+    known = set(Scenario.__struct_fields__)
     unknown = set(data) - known
     if unknown:
         raise ValueError(f"scenario file {path}: unknown keys {sorted(unknown)}")

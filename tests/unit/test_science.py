@@ -7,7 +7,6 @@ call into swarm.control; the literal values beside it were computed with it once
 """
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -110,7 +109,7 @@ def test_each_mode_uses_its_own_gains(mode, k_n, k_t):
     K_N = 30 and the common K_T, `gain_orbit_transport` unset): a controller that used the
     SURROUND gains in TRANSPORT, or the reverse, fails here."""
     assert (P.gain(mode), P.orbit_gain(mode)) == (k_n, k_t)
-    params = replace_guard(replace(P, spacing_gain=0.0))  # eq 14 alone
+    params = replace_guard(P.replace(spacing_gain=0.0))  # eq 14 alone
     shape = torus()
     cage = Cage(shape.d_min, shape.d_max, 0.08, R_CAGE, 5, 12)
     ctl = CagingController(params)
