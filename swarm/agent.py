@@ -83,6 +83,17 @@ class Agent:
         links: Links | None = None,
         clock: str = "realtime",
     ) -> None:
+        """Args:
+        session: this process's Zenoh session.
+        keys: the run's key space.
+        hal: the robot this agent drives (simulated or a SCARAB).
+        params: the controller's parameters (default: `ControllerParams()`).
+        state_cells: hear only the states of the spatial cells around the robot (m; 0:
+            every state of the run).
+        links: the link model at this robot's receiving end (None: off).
+        clock: the world's clock, "realtime" or "lockstep" (a lockstep link model holds
+            messages in simulated time).
+        """
         self.session, self.keys, self.hal = session, keys, hal
         self.links = links
         self._link_lock = threading.Lock()

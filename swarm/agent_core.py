@@ -43,6 +43,10 @@ class AgentCore:
     """
 
     def __init__(self, key: str, params: ControllerParams | None = None) -> None:
+        """Args:
+        key: this robot's name on the bus (its own state is not a neighbour's).
+        params: the controller's parameters (default: `ControllerParams()`).
+        """
         self.key = key
         self.params = params or ControllerParams()
         self.controller = CagingController(self.params)

@@ -129,12 +129,23 @@ class CagingController:
     ) -> Decision:
         """One control period.
 
-        `q` is this robot's point P, `object_centre` the object's reference point as the tracker
-        reports it, `reference` the transport reference c(t) when the trajectory is running (None
-        holds the cage on the object). `global_closure`, when given, replaces the local closure
-        estimate (the paper's hardware runs, where a supervisor broadcast it). `holding`: the
-        reference rests at the goal (`gain_orbit_hold`). `obstacles`: points the contact guard
-        keeps clear of besides the neighbours (`departed_obstacle_s`).
+        Args:
+            q: this robot's point P (m).
+            theta: its heading (rad).
+            object_centre: the object's reference point as the tracker reports it.
+            cage: the cage the task asks for (radius, team sizes; eqs 3, 15, 16).
+            neighbours: what the robot knows of the others (their last published states).
+            reference: the transport reference c(t) while the trajectory runs (None holds the
+                cage on the object).
+            reference_velocity: ċ(t), the feed-forward of TRANSPORT.
+            global_closure: when given, replaces the local closure estimate (the paper's
+                hardware runs, where a supervisor broadcast it).
+            holding: the reference rests at the goal (`gain_orbit_hold`).
+            obstacles: points the contact guard keeps clear of besides the neighbours
+                (`departed_obstacle_s`).
+
+        Returns:
+            The command (v, ω) and what the robot publishes about itself.
         """
         p = self.params
         q = finite_point(q, "q")

@@ -95,6 +95,16 @@ class WorldServer:
         options: ServeOptions | None = None,
         links: Links | None = None,
     ) -> None:
+        """Args:
+        session: this process's Zenoh session.
+        keys: the run's key space.
+        world: the floor it steps (physics, sensors, tracker).
+        roster: who joins and leaves, and where they spawn (default: an empty one).
+        options: the clock, the lockstep barrier, the ROS 2 face (default:
+            `ServeOptions()`, realtime).
+        links: the link model for frames and motor commands, lockstep only (in real time
+            each agent runs it at its end).
+        """
         self.session, self.keys, self.world = session, keys, world
         self.roster = roster or Roster()
         self.options = options or ServeOptions()

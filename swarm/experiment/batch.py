@@ -104,13 +104,21 @@ def run_batch(
     seeds: str | None = None,
     record: bool = False,
 ) -> list[dict[str, Any]]:
-    """Run every trial not yet in FOLDER/results.jsonl, `workers` at a time; returns all rows.
-    With `record`, each trial run now is recorded in FOLDER/bags/<trial id>. `seeds` names the
-    seed block the trials drew from: a batch the ledger's protocol forbids is refused
-    (`ledger.SealedBlockError`) before anything runs.
+    """Run every trial not yet in FOLDER/results.jsonl; each finished trial is appended as it
+    completes, so a second call with the same trials only runs what is missing (resume).
 
-    Each finished trial is appended as it completes; a second call with the same trials only
-    runs what is missing (resume). Batch wall times go to FOLDER/batches.jsonl.
+    Args:
+        trials: the batch (`swarm.experiment.trials`).
+        folder: where results.jsonl, batches.jsonl (machine, provenance, wall time) and the
+            traces go.
+        workers: trials at a time (default: every core).
+        progress: show a progress bar.
+        seeds: the seed block the trials drew from: a batch the ledger's protocol forbids is
+            refused (`ledger.SealedBlockError`) before anything runs.
+        record: record each trial run now as a bag in FOLDER/bags/<trial id>.
+
+    Returns:
+        Every row of FOLDER/results.jsonl, old and new.
     """
     from tqdm import tqdm
 

@@ -65,14 +65,23 @@ def run_inprocess(
     keys: list[str] | None = None,
     tap: Callable[[str, float, bytes], None] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, Any]] | None]:
-    """Run `sc` to its verdict; returns (the run report's results, the trace if asked for).
+    """Run `sc` to its verdict in this process, lockstep, tick for tick as the processes would.
 
-    `scans=False` skips the laser (the caging controller does not read it; the trajectory is
-    the same). `keys` names the robots (default: `swarm up`'s r000, r001, ...): a robot's
-    tracker noise is drawn from a stream keyed by its name, so a multi-process run is matched
-    only with the names it used. `tap` hears (key, run time, payload) of every message a
-    multi-process run would send of run "run" (truth, tasks, states, commands, frames with a
-    scan): what `swarm run --record` writes into a bag.
+    Args:
+        sc: the run (its clock is taken as lockstep).
+        trace: also return the per-tick trace (object, reference, robots).
+        scans: cast the laser; off, the trajectory is the same (the caging controller does not
+            read it) and the run is faster.
+        max_ticks: stop after this many ticks, verdict or not.
+        keys: the robots' names (default: `swarm up`'s r000, r001, ...): a robot's tracker
+            noise is drawn from a stream keyed by its name, so a multi-process run is matched
+            only with the names it used.
+        tap: hears (key, run time, payload) of every message a multi-process run would send
+            of run "run" (truth, tasks, states, commands, frames with a scan): what
+            `swarm run --record` writes into a bag.
+
+    Returns:
+        The run report's results, and the trace when asked for (else None).
     """
     wall0 = time.monotonic()
     sc = sc.replace(clock="lockstep")

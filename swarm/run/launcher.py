@@ -384,7 +384,16 @@ def status_line(s: TaskStatus) -> str:
 
 
 def launch(options: UpOptions, sc: Scenario, host: dict[str, Any] | None = None) -> int:
-    """`swarm up` on this host: its plan from `options` over the `host` file, run to the end."""
+    """`swarm up` on this host: its plan from `options` over the `host` file, run to the end.
+
+    Args:
+        options: what `swarm up` was asked on its command line.
+        sc: the run's scenario.
+        host: this host's deployment file (`load_host_config`; None: every role, loopback).
+
+    Returns:
+        The exit code: 0 when the task succeeded.
+    """
     launch_ = Launch(options, sc, host_plan(options, sc, host or {}))
     stop = threading.Event()
     bus.install_stop_handlers(stop)

@@ -275,7 +275,16 @@ def load_object(path: Path) -> ObjectShape:
 
 
 def load_scenario(path: Path, **overrides: Any) -> Scenario:
-    """A scenario from a TOML (or JSON) file with `Scenario`'s keys, then CLI overrides."""
+    """A scenario from a TOML (or JSON) file with `Scenario`'s keys, then CLI overrides.
+
+    Args:
+        path: the file; a relative object file in it is taken from the file's folder.
+        **overrides: keys that replace the file's (None: keep the file's).
+
+    Raises:
+        ValueError: naming the file and the key, for an unknown key, a wrong type or a value
+            out of range.
+    """
     try:
         text = path.read_text()
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)

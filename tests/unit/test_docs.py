@@ -169,3 +169,18 @@ def test_every_package_says_what_its_modules_are():
             stem = module.stem
             named = f"`{stem}`" in doc or f"`{stem}.py`" in doc or f".{stem}." in doc
             assert named, f"{init.relative_to(ROOT)} does not say what {module.name} is"
+
+
+@pytest.mark.parametrize(
+    "package",
+    ["swarm.control", "swarm.scenario", "swarm.run", "swarm.experiment"],
+)
+def test_each_public_face_gives_every_name_it_lists(package):
+    """What a user imports from a package's face is there (the lazy faces import on demand)."""
+    import importlib
+
+    face = importlib.import_module(package)
+    for name in face.__all__:
+        assert getattr(face, name) is not None, f"{package}.{name}"
+    with pytest.raises(AttributeError):
+        face.no_such_name  # noqa: B018
