@@ -13,9 +13,9 @@ def _up(args: argparse.Namespace) -> int:
     from swarm.run.launcher import launch
 
     configure("up", level=args.log_level)
-    host = load_host_config(args.host_config) if args.host_config else {}
-    if not args.scenario and "scenario" in host:
-        args.scenario = host["scenario"]
+    host = load_host_config(args.host_config) if args.host_config else None
+    if not args.scenario and host is not None and host.scenario:
+        args.scenario = host.scenario
     sc = scenario_from(args)
     if sc.robots:  # 0: robots join later (swarm join)
         sc.check_team()
@@ -34,7 +34,7 @@ def add_up_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--no-record", action="store_true", help="do not record the run (default: RUNS/RUN/bag)"
     )
-    p.add_argument("--dashboard-port", type=int, default=8080)
+    p.add_argument("--dashboard-port", type=int, help="the dashboard's port (default 8080)")
     p.add_argument(
         "--wait-start",
         action="store_true",

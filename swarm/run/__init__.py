@@ -11,6 +11,7 @@ _FACE = {
     "run_inprocess": "swarm.run.inprocess",
     "launch": "swarm.run.launcher",
     "UpOptions": "swarm.run.host_plan",
+    "HostSettings": "swarm.run.host_plan",
     "load_host_config": "swarm.run.host_plan",
     "RoleSpec": "swarm.run.role_spec",
 }

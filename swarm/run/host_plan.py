@@ -20,39 +20,53 @@ ROLES = ("router", "world", "tracker", "supervisor", "agents", "dashboard")
 DEFAULT_ROLES = ["router", "world", "supervisor", "agents", "dashboard"]
 
 
-class HostFile(msgspec.Struct, forbid_unknown_fields=True):
-    """A host's deployment file (deploy/*.toml): every key optional, each with its type."""
+class HostSettings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
+    """What places one host in a run, from its deployment file (deploy/*.toml, these keys) or
+    from `swarm up`'s flags of the same names; None leaves a key to the next source (the
+    command line over the file over the defaults: every role, on loopback)."""
 
-    run: str | msgspec.UnsetType = msgspec.UNSET
-    roles: list[str] | msgspec.UnsetType = msgspec.UNSET
-    listen: list[str] | msgspec.UnsetType = msgspec.UNSET
-    peers: list[str] | msgspec.UnsetType = msgspec.UNSET
-    connect: str | msgspec.UnsetType = msgspec.UNSET
-    robot_keys: list[str] | msgspec.UnsetType = msgspec.UNSET
-    hal: HalKind | msgspec.UnsetType = msgspec.UNSET
-    hal_config: str | msgspec.UnsetType = msgspec.UNSET
-    ros2_config: str | msgspec.UnsetType = msgspec.UNSET
-    scenario: str | msgspec.UnsetType = msgspec.UNSET
-    dashboard_port: int | msgspec.UnsetType = msgspec.UNSET
-    tracker_smoothing: float | msgspec.UnsetType = msgspec.UNSET
-    security: dict[str, str] | msgspec.UnsetType = msgspec.UNSET
+    run: str | None = None
+    roles: list[str] | None = None
+    listen: list[str] | None = None  # this host's router endpoints (with the router role)
+    peers: list[str] | None = None  # other hosts' routers that ours connects to
+    connect: str | None = None  # where this host's processes connect
+    robot_keys: list[str] | None = None
+    hal: HalKind | None = None
+    hal_config: str | None = None
+    ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
+    scenario: str | None = None
+    dashboard_port: int | None = None
+    tracker_smoothing: float | None = None
+    # Role (router, world, tracker, supervisor, dashboard, launcher, agents) → security file;
+    # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/protocol/security.py).
+    security: dict[str, str] | None = None
+
+    def over(self, other: HostSettings) -> HostSettings:
+        """Each key from here, or from `other` where this one leaves it (None or empty)."""
+        return HostSettings(
+            **{
+                name: mine if mine not in (None, []) else getattr(other, name)
+                for name in self.__struct_fields__
+                for mine in [getattr(self, name)]
+            }
+        )
 
 
 class HostPlan(msgspec.Struct, kw_only=True):
-    """What `swarm up` runs on this host: which roles, which robots, and where they connect."""
+    """What `swarm up` runs on this host: `HostSettings` resolved (each key as
+    `HostSettings` describes it, with its default filled in)."""
 
     run: str
     roles: list[str]
-    listen: list[str]  # this host's router endpoints (with the router role)
-    peers: list[str]  # other hosts' routers that ours connects to
-    connect: str  # where this host's processes connect
+    listen: list[str]
+    peers: list[str]
+    connect: str
     robot_keys: list[str]
     hal: HalKind = "simulated"
     hal_config: str | None = None
-    ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
+    ros2_config: str | None = None
+    dashboard_port: int = 8080
     tracker_smoothing: float = 0.0
-    # Role (router, world, tracker, supervisor, dashboard, launcher, agents) → security file;
-    # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/protocol/security.py).
     security: dict[str, str] = {}
 
     def env(self, role: str, key: str = "") -> dict[str, str] | None:
@@ -61,47 +75,41 @@ class HostPlan(msgspec.Struct, kw_only=True):
         return {security.ENV: path.format(key=key)} if path else None
 
 
-def load_host_config(path: str | Path) -> dict[str, Any]:
-    """A host's deployment file (TOML, the keys of `HostFile`), relative paths against the
+def load_host_config(path: str | Path) -> HostSettings:
+    """A host's deployment file (TOML, the keys of `HostSettings`), relative paths against the
     file's folder. An unknown key or a wrong type is an error naming the file, the key and the
     type expected."""
     path = Path(path)
     try:
-        decoded = msgspec.toml.decode(path.read_bytes(), type=HostFile)
+        host = msgspec.toml.decode(path.read_bytes(), type=HostSettings)
     except (OSError, msgspec.DecodeError) as exc:
         raise ValueError(f"{path}: {exc}") from exc
-    data = {
-        key: getattr(decoded, key)
-        for key in decoded.__struct_fields__
-        if getattr(decoded, key) is not msgspec.UNSET
-    }
-    for key in ("hal_config", "ros2_config", "scenario"):
-        if key in data and not Path(data[key]).is_absolute():
-            data[key] = str((path.parent / data[key]).resolve())
-    for role, file in data.get("security", {}).items():
+    security = {}
+    for role, file in (host.security or {}).items():
         if role not in (*ROLES, "launcher"):
             raise ValueError(f"{path}: [security] {role!r} is not a role ({list(ROLES)})")
-        data["security"][role] = file if Path(file).is_absolute() else str(path.parent / file)
-    return data
+        security[role] = file if Path(file).is_absolute() else str(path.parent / file)
+    return msgspec.structs.replace(
+        host,
+        hal_config=_absolute(path, host.hal_config),
+        ros2_config=_absolute(path, host.ros2_config),
+        scenario=_absolute(path, host.scenario),
+        security=security or host.security,
+    )
+
+
+def _absolute(path: Path, file: str | None) -> str | None:
+    """A path the file at `path` names, made absolute against its folder."""
+    return file if file is None or Path(file).is_absolute() else str((path.parent / file).resolve())
 
 
 class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
-    """What `swarm up` was asked on its command line; None (or empty) leaves a plan's key to the
-    host file, then to the default (every role, on loopback)."""
+    """What `swarm up` was asked on its command line: the host's settings (over its file's)
+    and what only the launcher does."""
 
-    run: str | None = None  # None: the host file's, else a fresh name of date and PID
-    roles: list[str] | None = None
-    listen: list[str] | None = None
-    peers: list[str] | None = None
-    connect: str | None = None
-    robot_keys: list[str] | None = None
-    hal: str | None = None
-    hal_config: str | None = None
-    ros2_config: str | None = None
-    tracker_smoothing: float | None = None
+    host: HostSettings = HostSettings()
     port: int | None = None  # the router's, with the router role and no endpoint given
     no_dashboard: bool = False
-    dashboard_port: int = 8080
     runs_dir: str = "runs"
     report: str | None = None  # default RUNS/RUN/report.json
     trace: str | None = None
@@ -117,24 +125,24 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
         def listed(value: str | None) -> list[str] | None:
             return [v.strip() for v in value.split(",") if v.strip()] if value else None
 
-        given = {name: getattr(args, name) for name in cls.__struct_fields__ if hasattr(args, name)}
-        given.update(
-            run=None if args.run == "demo" else args.run,  # "demo": --run's default
-            roles=listed(args.roles),
-            robot_keys=listed(args.robot_keys),
-            record=not args.no_record,
-        )
-        return cls(**given)
+        def named(kind: type[msgspec.Struct]) -> dict[str, Any]:
+            return {
+                name: getattr(args, name) for name in kind.__struct_fields__ if hasattr(args, name)
+            }
+
+        host = named(HostSettings) | {
+            "run": None if args.run == "demo" else args.run,  # "demo": --run's default
+            "roles": listed(args.roles),
+            "robot_keys": listed(args.robot_keys),
+        }
+        given = named(cls) | {"host": host, "record": not args.no_record}
+        return msgspec.convert(given, cls)
 
 
-def host_plan(options: UpOptions, sc: Scenario, host: dict[str, Any]) -> HostPlan:
+def host_plan(options: UpOptions, sc: Scenario, file: HostSettings | None = None) -> HostPlan:
     """Command-line options over the host file over the defaults (every role, loopback)."""
-
-    def pick(name: str, default: Any) -> Any:
-        value = getattr(options, name)
-        return value if value not in (None, []) else host.get(name, default)
-
-    roles = list(pick("roles", list(DEFAULT_ROLES)))
+    host = options.host.over(file or HostSettings())
+    roles = list(host.roles or DEFAULT_ROLES)
     bad = sorted(set(roles) - set(ROLES))
     if bad or not roles:
         raise ValueError(f"roles must be some of {list(ROLES)}, got {roles}")
@@ -142,26 +150,22 @@ def host_plan(options: UpOptions, sc: Scenario, host: dict[str, Any]) -> HostPla
         raise ValueError("roles world and tracker both publish the truth: choose one")
     if options.no_dashboard and "dashboard" in roles:
         roles = [r for r in roles if r != "dashboard"]
-    run = options.run or host.get("run")
-    if run is None:  # `swarm up` namespaces its run itself unless told one
-        run = f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
-    listen = pick("listen", [])
+    # `swarm up` namespaces its run itself unless told one.
+    run = host.run or f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+    listen = list(host.listen or [])
     if "router" in roles and not listen:
         listen = [f"tcp/127.0.0.1:{options.port or free_port()}"]
-    connect = pick("connect", listen[0] if "router" in roles else zenoh_config.DEFAULT_ENDPOINT)
-    hal = pick("hal", "simulated")
-    if hal not in ("simulated", "scarab"):
-        raise ValueError(f"hal must be simulated or scarab, got {hal!r}")
     return HostPlan(
         run=run,
         roles=roles,
-        listen=list(listen),
-        peers=list(pick("peers", [])),
-        connect=connect,
-        robot_keys=list(pick("robot_keys", [bus.robot_key(i) for i in range(sc.robots)])),
-        hal=hal,
-        hal_config=pick("hal_config", None),
-        ros2_config=pick("ros2_config", None),
-        tracker_smoothing=float(pick("tracker_smoothing", 0.0)),
-        security=dict(host.get("security", {})),
+        listen=listen,
+        peers=list(host.peers or []),
+        connect=host.connect or (listen[0] if "router" in roles else zenoh_config.DEFAULT_ENDPOINT),
+        robot_keys=list(host.robot_keys or [bus.robot_key(i) for i in range(sc.robots)]),
+        hal=host.hal or "simulated",
+        hal_config=host.hal_config,
+        ros2_config=host.ros2_config,
+        dashboard_port=host.dashboard_port or 8080,
+        tracker_smoothing=float(host.tracker_smoothing or 0.0),
+        security=dict(host.security or {}),
     )

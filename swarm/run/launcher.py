@@ -14,13 +14,12 @@ import threading
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import zenoh
 
 from swarm.protocol import bus
 from swarm.protocol.messages import LauncherCommand, TaskStatus, WorldCommand, encode
-from swarm.run.host_plan import HostPlan, UpOptions, host_plan
+from swarm.run.host_plan import HostPlan, HostSettings, UpOptions, host_plan
 from swarm.run.processes import ProcessGroup
 from swarm.run.role_spec import (
     AgentOptions,
@@ -144,7 +143,7 @@ class RoleCommands:
         return self.spec(options)
 
     def dashboard(self) -> RoleSpec:
-        return self.spec(DashboardOptions(port=self.options.dashboard_port), False)
+        return self.spec(DashboardOptions(port=self.plan.dashboard_port), False)
 
 
 class Launch:
@@ -228,7 +227,7 @@ class Launch:
             self._add_agent(key)
         if "dashboard" in roles:
             self._start("dashboard", commands.dashboard(), plan.env("dashboard"))
-            print(f"dashboard: http://127.0.0.1:{self.options.dashboard_port}", flush=True)
+            print(f"dashboard: http://127.0.0.1:{self.plan.dashboard_port}", flush=True)
 
     def _start(self, name: str, spec: RoleSpec, env: dict[str, str] | None) -> None:
         """Start one process from its spec (written to FOLDER/specs/NAME.json)."""
@@ -383,7 +382,7 @@ def status_line(s: TaskStatus) -> str:
     return f"t={s.stamp:7.1f}s  phase={s.phase:<9} alive={s.robots_alive:<3} {modes:<40} err={err}"
 
 
-def launch(options: UpOptions, sc: Scenario, host: dict[str, Any] | None = None) -> int:
+def launch(options: UpOptions, sc: Scenario, host: HostSettings | None = None) -> int:
     """`swarm up` on this host: its plan from `options` over the `host` file, run to the end.
 
     Args:
@@ -394,7 +393,7 @@ def launch(options: UpOptions, sc: Scenario, host: dict[str, Any] | None = None)
     Returns:
         The exit code: 0 when the task succeeded.
     """
-    launch_ = Launch(options, sc, host_plan(options, sc, host or {}))
+    launch_ = Launch(options, sc, host_plan(options, sc, host))
     stop = threading.Event()
     bus.install_stop_handlers(stop)
     return launch_.run(stop)

@@ -135,7 +135,7 @@ def test_deployment_examples_are_valid(tmp_path):
         if path.name == "scenario.toml":
             continue
         host = load_host_config(path)
-        sc = load_scenario(Path(host["scenario"]))
+        sc = load_scenario(Path(host.scenario))
         plans[path.stem] = host_plan(UpOptions(), sc, host)
         assert plans[path.stem].run == "lab" and plans[path.stem].hal == "scarab"
         assert Path(plans[path.stem].hal_config) == deploy / "robot.toml"
@@ -147,7 +147,8 @@ def test_deployment_examples_are_valid(tmp_path):
     with pytest.raises(ValueError, match="listen_on"):
         load_host_config(bad)
     bad.write_text('roles = "agents"\n')
-    with pytest.raises(ValueError, match=r"host.toml: Expected `array`, got `str` - at `\$.roles`"):
+    wrong_type = r"host.toml: Expected `array \| null`, got `str` - at `\$.roles`"
+    with pytest.raises(ValueError, match=wrong_type):
         load_host_config(bad)
 
 

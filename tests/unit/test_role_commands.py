@@ -10,7 +10,7 @@ import pytest
 from swarm.cli import build_parser
 from swarm.cli.options import role_spec
 from swarm.run import role_spec as rs
-from swarm.run.host_plan import UpOptions, host_plan
+from swarm.run.host_plan import HostSettings, UpOptions, host_plan
 from swarm.run.launcher import RoleCommands
 from swarm.scenario.config import Scenario
 from swarm.scenario.faults import Fault
@@ -29,7 +29,7 @@ OPTIONS = {
 
 def _commands(options: UpOptions, folder: Path, sc: Scenario | None = None) -> RoleCommands:
     sc = sc or Scenario(robots=3)
-    return RoleCommands(host_plan(options, sc, {}), options, sc, REPORT, folder)
+    return RoleCommands(host_plan(options, sc), options, sc, REPORT, folder)
 
 
 def _parse(argv: list[str]):
@@ -46,7 +46,8 @@ def _started(commands: RoleCommands, name: str, spec: rs.RoleSpec):
 
 
 def test_every_role_of_a_simulated_host_starts_from_what_it_was_given(tmp_path):
-    options = UpOptions(run="lab", listen=["tcp/127.0.0.1:7999"], trace="t.json", wait_start=True)
+    host = HostSettings(run="lab", listen=["tcp/127.0.0.1:7999"])
+    options = UpOptions(host=host, trace="t.json", wait_start=True)
     sc = Scenario(robots=3, faults=(Fault("kill", 1, 2.0),), link="wifi-lab")
     commands = _commands(options, tmp_path, sc)
     _, router = _started(commands, "router", commands.router())
@@ -74,12 +75,14 @@ def test_every_role_of_a_simulated_host_starts_from_what_it_was_given(tmp_path):
 
 def test_a_scarab_host_gives_its_ros2_configs_to_world_tracker_and_agents(tmp_path):
     options = UpOptions(
-        run="lab",
-        roles=["router", "tracker", "supervisor", "agents"],
-        peers=["tcp/10.0.0.2:7447"],
-        hal="scarab",
-        hal_config="/etc/robot.toml",
-        tracker_smoothing=2.0,
+        host=HostSettings(
+            run="lab",
+            roles=["router", "tracker", "supervisor", "agents"],
+            peers=["tcp/10.0.0.2:7447"],
+            hal="scarab",
+            hal_config="/etc/robot.toml",
+            tracker_smoothing=2.0,
+        )
     )
     commands = _commands(options, tmp_path)
     assert commands.router().options.peer == ["tcp/10.0.0.2:7447"]
@@ -131,12 +134,15 @@ def test_a_spec_and_flags_together_are_refused(tmp_path):
 def test_options_from_the_command_line_reach_the_plan():
     args = _parse(["up", "--roles", "router, agents", "--robot-keys", "r01,r02", "--port", "7555"])
     options = UpOptions.from_args(args)
-    assert options.roles == ["router", "agents"] and options.robot_keys == ["r01", "r02"]
-    assert options.run is None and options.record  # --run's "demo": a fresh name
-    plan = host_plan(options, Scenario(), {"run": "from-host-file"})
+    assert options.host.roles == ["router", "agents"]
+    assert options.host.robot_keys == ["r01", "r02"]
+    assert options.host.run is None and options.record  # --run's "demo": a fresh name
+    plan = host_plan(options, Scenario(), HostSettings(run="from-host-file", roles=["world"]))
     assert plan.run == "from-host-file" and plan.listen == ["tcp/127.0.0.1:7555"]
+    assert plan.roles == ["router", "agents"]  # the command line over the host file
+    assert plan.dashboard_port == 8080
     with pytest.raises(ValueError, match="both publish the truth"):
-        host_plan(UpOptions(roles=["world", "tracker"]), Scenario(), {})
+        host_plan(UpOptions(host=HostSettings(roles=["world", "tracker"])), Scenario())
 
 
 @pytest.mark.parametrize(
@@ -171,3 +177,14 @@ def test_experiment_verbs_keep_their_defaults_and_the_old_spellings():
     assert _parse(["experiment", "ablation", "--rows", "alone"]).row == "alone"
     with pytest.raises(SystemExit):
         _parse(["experiment", "sweep", "--values", "1,2"])  # --param is required
+
+
+def test_the_dashboard_port_of_a_host_file_is_used_and_the_command_line_wins(tmp_path):
+    from swarm.run.host_plan import load_host_config
+
+    path = tmp_path / "host.toml"
+    path.write_text("dashboard_port = 9000\n")
+    file = load_host_config(path)
+    assert host_plan(UpOptions(), Scenario(), file).dashboard_port == 9000
+    options = UpOptions.from_args(_parse(["up", "--dashboard-port", "9100"]))
+    assert host_plan(options, Scenario(), file).dashboard_port == 9100

@@ -174,7 +174,7 @@ def test_bad_host_files_name_the_file_and_the_key(tmp_path):
 
     path = tmp_path / "host.toml"
     path.write_text("dashboard_port = 80.5\n")
-    with pytest.raises(ValueError, match=r"host.toml: Expected `int`, got `float`"):
+    with pytest.raises(ValueError, match=r"host.toml: Expected `int \| null`, got `float`"):
         load_host_config(path)
     path.write_text('hal = "lego"\n')
     with pytest.raises(ValueError, match=r"host.toml: Invalid enum value 'lego' - at `\$.hal`"):
