@@ -210,6 +210,49 @@ def _dashboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def _relay(args: argparse.Namespace) -> int:
+    import asyncio
+    import threading
+
+    from swarm.protocol.link import parse_link
+    from swarm.protocol.relay import Relay, parse_endpoint
+    from swarm.scenario.streams import Streams
+
+    configure("relay", level=args.log_level)
+    spec = {
+        name: getattr(args, name)
+        for name in ("delay_ms", "jitter_ms")
+        if getattr(args, name) is not None
+    }
+    table: dict[str, object] = {"preset": args.link, **({"state": spec} if spec else {})}
+    for name in ("outage_every_s", "outage_s"):
+        if getattr(args, name) is not None:
+            table[name] = getattr(args, name)
+    config = parse_link(table, "relay")
+    relay = Relay(
+        parse_endpoint(args.listen), parse_endpoint(args.to), config, Streams(args.seed).rng
+    )
+    stop = threading.Event()
+    bus.install_stop_handlers(stop)
+
+    async def serve() -> None:
+        done = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        waiter = threading.Thread(
+            target=lambda: (stop.wait(), loop.call_soon_threadsafe(done.set)), daemon=True
+        )
+        waiter.start()
+        await relay.serve(done)
+
+    try:
+        asyncio.run(serve())
+    finally:
+        log.info("relay done: %s", relay.report())
+        if args.report:
+            Path(args.report).write_text(json.dumps(relay.report()))
+    return 0
+
+
 def add_role_commands(sub: argparse._SubParsersAction) -> None:
     """One process per role: params, router, world, tracker, agent, supervisor, dashboard."""
     p = sub.add_parser("params", help="print the controller's default parameters as JSON")
@@ -303,6 +346,27 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--exit-when-done", action="store_true")
     spec_option(p)
     p.set_defaults(handler=_supervisor)
+
+    p = sub.add_parser(
+        "relay",
+        help="a TCP relay that plays a lab's Wi-Fi between two hosts (delay, jitter, outages)",
+    )
+    p.add_argument("--listen", required=True, help="tcp/HOST:PORT to accept connections on")
+    p.add_argument("--to", required=True, help="tcp/HOST:PORT to join each connection to")
+    p.add_argument(
+        "--link",
+        default="off",
+        help="a link preset (off, wifi-lab, wifi-busy, wifi-bad; swarm/protocol/link.py) whose "
+        "state delay and outages the relay plays; the flags below override it",
+    )
+    p.add_argument("--delay-ms", type=float)
+    p.add_argument("--jitter-ms", type=float)
+    p.add_argument("--outage-every-s", type=float, help="mean time between outages (s)")
+    p.add_argument("--outage-s", type=float, help="mean length of an outage (s)")
+    p.add_argument("--seed", type=int, default=1, help="the relay's random streams")
+    p.add_argument("--report", help="at exit, what passed (JSON) here")
+    p.add_argument("--log-level", default="INFO")
+    p.set_defaults(handler=_relay)
 
     p = sub.add_parser("dashboard", help="run the web dashboard for a run")
     common_options(p, scenario=False)

@@ -158,7 +158,7 @@ class _Channel:
 
 
 @dataclass
-class _Radio:
+class Radio:
     """A robot radio's outages: alternating up and out intervals drawn as time goes on."""
 
     rng: np.random.Generator
@@ -194,7 +194,7 @@ class Links:
     late_after: float  # seconds: a message older than this on arrival counts as late
     counts: dict[str, KindCounts] = field(default_factory=dict)
     _channels: dict[tuple[str, str, str], _Channel] = field(default_factory=dict)
-    _radios: dict[str, _Radio] = field(default_factory=dict)
+    _radios: dict[str, Radio] = field(default_factory=dict)
     _free_at: dict[tuple[str, str], float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -239,7 +239,7 @@ class Links:
             return False
         radio = self._radios.get(endpoint)
         if radio is None:
-            radio = _Radio(self.rng("link", "outage", endpoint))
+            radio = Radio(self.rng("link", "outage", endpoint))
             radio.until = float(radio.rng.exponential(self.config.outage_every_s))
             self._radios[endpoint] = radio
         return radio.is_out(now, self.config.outage_every_s, self.config.outage_s)

@@ -20,6 +20,7 @@ PURPOSES: tuple[str, ...] = (
     "supervisor_tracker",  # the tracker's view of the floor that the supervisor acts on
     "fault_choice",  # which robots a fault study fails, and how (swarm/experiment/trials.py)
     "link",  # the link model's draws per channel and radio (swarm/protocol/link.py)
+    "relay",  # an impairment relay's delays per direction and connection (swarm/protocol/relay.py)
 )
 
 StreamKey = int | str

@@ -57,3 +57,61 @@ def test_swarm_up_runs_the_link_at_every_robots_end_and_reports_it(tmp_path):
         link["counts"]["sensors"]["lost"], link["counts"]["sensors"]["sent"], 0.005
     )
     assert link["counts"]["command"]["lost"] == 0
+
+
+def test_swarm_relay_delays_a_tcp_stream_both_ways_and_loses_no_byte(tmp_path):
+    """`swarm relay` as its own process between a client and an echo server on loopback: every
+    byte comes back, in order, no sooner than the two delays of the round trip."""
+    import json
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    from swarm.run.processes import free_port
+
+    server = socket.create_server(("127.0.0.1", 0))
+    echo_port = server.getsockname()[1]
+
+    def echo() -> None:
+        conn, _ = server.accept()
+        with conn:
+            while data := conn.recv(65536):
+                conn.sendall(data)
+
+    threading.Thread(target=echo, daemon=True).start()
+    port = free_port()
+    report = tmp_path / "relay.json"
+    argv = [sys.executable, "-m", "swarm", "relay", "--listen", f"tcp/127.0.0.1:{port}"]
+    argv += ["--to", f"tcp/127.0.0.1:{echo_port}", "--delay-ms", "150", "--jitter-ms", "0"]
+    relay = subprocess.Popen([*argv, "--report", str(report)])
+    try:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                client = socket.create_connection(("127.0.0.1", port), timeout=5)
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the relay never listened"
+                time.sleep(0.1)
+        payload = bytes(range(256)) * 4000  # 1 MB in many chunks
+        with client:
+            t0 = time.monotonic()
+            client.sendall(payload[:10])
+            first = client.recv(10)
+            round_trip = time.monotonic() - t0
+            client.sendall(payload[10:])
+            back = bytearray(first)
+            while len(back) < len(payload):
+                back += client.recv(65536)
+        assert bytes(back) == payload
+        assert round_trip >= 0.3 - 0.01, round_trip  # 150 ms each way, never less
+    finally:
+        relay.send_signal(signal.SIGTERM)
+        relay.wait(20)
+        server.close()
+    passed = json.loads(report.read_text())
+    assert passed["connections"] == 1 and passed["bytes"] == 2 * len(payload)
+    assert passed["max_delay_s"] >= 0.15

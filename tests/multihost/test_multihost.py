@@ -2,9 +2,11 @@
 
 Host 1 runs its router, the world server (ROS 2 face), the supervisor and two robots' agents;
 hosts 2 and 3 run a router connected to host 1's and two agents each, all with the SCARAB HAL.
-Every host is configured by its own deployment file, as docs/DEPLOYMENT.md describes. Cutting
-host 3's link must stop host 3's robots (the motor watchdog) while the others carry on; once the
-link is back, the swarm finishes the task.
+Every host is configured by its own deployment file, as docs/DEPLOYMENT.md describes. Hosts 2
+and 3 reach host 1 through an impairment relay (`swarm relay`, the `wifi-lab` preset: 20 ± 10 ms
+and outages of nothing else) on their own side, as over a lab's Wi-Fi. Cutting host 3's link must
+stop host 3's robots (the motor watchdog) while the others carry on; once the link is back, the
+swarm finishes the task.
 """
 
 import json
@@ -20,6 +22,7 @@ from tests.support.swarm_run import toml
 pytestmark = pytest.mark.timeout(480)
 
 ROUTER_PORT = 7447
+RELAY_PORT = 7450
 
 
 class Observed:
@@ -80,19 +83,25 @@ def test_three_hosts_cage_and_a_cut_host_stops_safely(hosts, tmp_path):
         2: {
             "roles": ["router", "agents"],
             "listen": [local],
-            "peers": [f"tcp/{hosts.hub_address(2)}:{ROUTER_PORT}"],
+            "peers": [f"tcp/127.0.0.1:{RELAY_PORT}"],  # the relay, to host 1
             "robot_keys": ["r002", "r003"],
         },
         3: {
             "roles": ["router", "agents"],
             "listen": [local],
-            "peers": [f"tcp/{hosts.hub_address(3)}:{ROUTER_PORT}"],
+            "peers": [f"tcp/127.0.0.1:{RELAY_PORT}"],  # the relay, to host 1
             "robot_keys": ["r004", "r005"],
         },
     }
     procs = []
     report = tmp_path / "report.json"
+    relays = {i: tmp_path / f"relay{i}.json" for i in (2, 3)}
     try:
+        for i, relay_report in relays.items():
+            relay = ["-m", "swarm", "relay", "--listen", f"tcp/127.0.0.1:{RELAY_PORT}"]
+            relay += ["--to", f"tcp/{hosts.hub_address(i)}:{ROUTER_PORT}", "--link", "wifi-lab"]
+            relay += ["--seed", str(i), "--report", str(relay_report)]
+            procs.append(hosts.popen(i, relay, tmp_path / f"relay{i}.log"))
         for host, cfg in configs.items():
             path = tmp_path / f"host{host}.toml"
             path.write_text(toml({"run": run, "hal": "scarab", "scenario": "scenario.toml", **cfg}))
@@ -110,6 +119,8 @@ def test_three_hosts_cage_and_a_cut_host_stops_safely(hosts, tmp_path):
             if host == 1:
                 argv += ["--report", str(report)]
             procs.append(hosts.popen(host, argv, tmp_path / f"up{host}.log"))
+            if host == 1:
+                hub_up = procs[-1]  # it ends the run when the task ends
         seen = Observed(tmp_path / "observed.jsonl")
         procs.append(
             hosts.popen(
@@ -176,7 +187,7 @@ def test_three_hosts_cage_and_a_cut_host_stops_safely(hosts, tmp_path):
             f"host 3 cut: its robots stopped {stopped - cut_at:.2f} s after the cut; "
             f"back {back[0]['wall'] - restored_at:.2f} s after the link was restored"
         )
-        procs[0].wait(360)
+        hub_up.wait(360)
     finally:
         for p in procs:
             if p.poll() is None:
@@ -189,5 +200,8 @@ def test_three_hosts_cage_and_a_cut_host_stops_safely(hosts, tmp_path):
                 p.wait()
     data = json.loads(report.read_text())
     logs = "\n".join((tmp_path / f"up{h}.log").read_text()[-1500:] for h in (1, 2, 3))
+    for relay_report in relays.values():  # every byte between the hosts went through a relay
+        passed = json.loads(relay_report.read_text())
+        assert passed["connections"] >= 1 and passed["bytes"] > 0, passed
     assert data["success"], logs
     assert data["overlaps"] == 0

@@ -142,3 +142,46 @@ def test_a_scenario_file_with_a_bad_link_names_the_file(tmp_path):
         load_scenario(path)
     path.write_text('robots = 5\n[link]\npreset = "wifi-busy"\nstate = { delay_ms = 50 }\n')
     assert load_scenario(path).link_config().state.delay_ms == 50
+
+
+# --- the impairment relay's core (swarm/protocol/relay.py) ----------------------------------
+
+
+def test_the_relay_delays_each_chunk_within_its_jitter_and_in_order():
+    from swarm.protocol.relay import StreamDelay
+
+    delay = StreamDelay(LinkSpec(50.0, 20.0), 0.0, 0.0, Streams(3).rng("relay", "up", "1"))
+    times = [0.1 * k for k in range(2000)]  # sparser than the jitter: order rarely binds
+    out = [delay.release(t) for t in times]
+    assert all(b >= a for a, b in itertools.pairwise(out))  # a TCP stream stays in order
+    waits = [o - t for o, t in zip(out, times, strict=True)]
+    assert 0.030 - 1e-9 <= min(waits) and max(waits) <= 0.070 + 1e-9
+    assert abs(sum(waits) / len(waits) - 0.050) < 0.005
+    again = StreamDelay(LinkSpec(50.0, 20.0), 0.0, 0.0, Streams(3).rng("relay", "up", "1"))
+    assert [again.release(t) for t in times] == out  # same seed, same delays
+    dense = StreamDelay(LinkSpec(50.0, 20.0), 0.0, 0.0, Streams(3).rng("relay", "up", "1"))
+    burst = [dense.release(0.001 * k) for k in range(2000)]  # denser: order binds, in bounds
+    assert all(b >= a for a, b in itertools.pairwise(burst))
+    assert max(b - 0.001 * k for k, b in enumerate(burst)) <= 0.070 + 1e-9
+
+
+def test_the_relay_holds_through_an_outage_and_loses_nothing():
+    from swarm.protocol.relay import StreamDelay
+
+    delay = StreamDelay(LinkSpec(), 10.0, 2.0, Streams(4).rng("relay", "up", "1"))
+    times = [0.01 * k for k in range(60_000)]  # ten minutes, a chunk every 10 ms
+    out = [delay.release(t) for t in times]
+    held = [o - t for o, t in zip(out, times, strict=True) if o > t]
+    assert delay.held > 0 and delay.chunks == len(times) == len(out)
+    share = len(held) / len(times)  # the time out: 2 s in every 12 s on average
+    assert 0.08 < share < 0.28, share
+    assert max(held) <= 20.0  # no outage of this chain lasts that long in ten minutes
+
+
+@pytest.mark.parametrize("text", ["7447", "tcp/host", "tcp/:7447", "tcp/h:0", "tcp/h:99999"])
+def test_a_bad_relay_endpoint_is_refused(text):
+    from swarm.protocol.relay import parse_endpoint
+
+    with pytest.raises(ValueError, match="tcp/HOST:PORT"):
+        parse_endpoint(text)
+    assert parse_endpoint("tcp/10.0.0.1:7447") == ("10.0.0.1", 7447)
