@@ -60,5 +60,4 @@ def add_up_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hal", choices=["simulated", "scarab"], help="agents' HAL (scarab: ROS 2)")
     p.add_argument("--hal-config", help="scarab: the robots' ROS 2 configuration (TOML)")
     p.add_argument("--ros2-config", help="the world's ROS 2 face configuration (TOML)")
-    p.add_argument("--tracker-smoothing", type=float, help="tracker role: its --smoothing (s)")
     p.set_defaults(handler=_up, connect=None)

@@ -13,7 +13,7 @@ import msgspec
 
 from swarm.protocol import bus, security, zenoh_config
 from swarm.run.processes import free_port
-from swarm.run.role_spec import HalKind
+from swarm.run.role_spec import HalKind, TrackerOptions
 from swarm.scenario.config import Scenario
 
 ROLES = ("router", "world", "tracker", "supervisor", "agents", "dashboard")
@@ -36,7 +36,7 @@ class HostSettings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_o
     ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
     scenario: str | None = None
     dashboard_port: int | None = None
-    tracker_smoothing: float | None = None
+    tracker: TrackerOptions | None = None  # the tracker role's options ([tracker] in a file)
     # Role (router, world, tracker, supervisor, dashboard, launcher, agents) → security file;
     # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/protocol/security.py).
     security: dict[str, str] | None = None
@@ -66,7 +66,7 @@ class HostPlan(msgspec.Struct, kw_only=True):
     hal_config: str | None = None
     ros2_config: str | None = None
     dashboard_port: int = 8080
-    tracker_smoothing: float = 0.0
+    tracker: TrackerOptions = TrackerOptions()
     security: dict[str, str] = {}
 
     def env(self, role: str, key: str = "") -> dict[str, str] | None:
@@ -166,6 +166,6 @@ def host_plan(options: UpOptions, sc: Scenario, file: HostSettings | None = None
         hal_config=host.hal_config,
         ros2_config=host.ros2_config,
         dashboard_port=host.dashboard_port or 8080,
-        tracker_smoothing=float(host.tracker_smoothing or 0.0),
+        tracker=host.tracker or TrackerOptions(),
         security=dict(host.security or {}),
     )

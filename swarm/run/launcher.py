@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import msgspec
 import zenoh
 
 from swarm.protocol import bus
@@ -29,7 +30,6 @@ from swarm.run.role_spec import (
     RoleSpec,
     RouterOptions,
     SupervisorOptions,
-    TrackerOptions,
     WorldOptions,
     write_spec,
 )
@@ -120,8 +120,9 @@ class RoleCommands:
         )
 
     def tracker(self) -> RoleSpec:
-        config = self.plan.ros2_config or self.plan.hal_config
-        return self.spec(TrackerOptions(ros2=config, smoothing=self.plan.tracker_smoothing))
+        tracker = self.plan.tracker
+        config = tracker.ros2 or self.plan.ros2_config or self.plan.hal_config
+        return self.spec(msgspec.structs.replace(tracker, ros2=config))
 
     def supervisor(self, exit_when_done: bool) -> RoleSpec:
         trace = self.options.trace

@@ -20,17 +20,19 @@ from swarm.scenario.config import Scenario
 HalKind = Literal["simulated", "scarab"]  # what drives a robot: the world server or a SCARAB
 
 
-class OptionsBase(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, tag_field="role"):
+class OptionsBase(
+    msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True, tag_field="role"
+):
     """One role's own options (a tagged union on `role`)."""
 
 
-class RouterOptions(OptionsBase, tag="router"):
+class RouterOptions(OptionsBase, frozen=True, tag="router"):
     listen: list[str] = []  # this host's endpoints (default: the loopback one)
     peer: list[str] = []  # other hosts' routers to connect to
     config: str | None = None  # a Zenoh router config file (json5) to start from
 
 
-class WorldOptions(OptionsBase, tag="world"):
+class WorldOptions(OptionsBase, frozen=True, tag="world"):
     arena: float | None = None  # side of a walled square arena (m)
     lockstep_timeout: float = 5.0  # a robot silent this long (s) is dropped from the barrier
     supervised: bool = False  # lockstep: also wait for the supervisor's ack each tick
@@ -41,31 +43,31 @@ class WorldOptions(OptionsBase, tag="world"):
     latency_min_robots: int = 0  # count latencies only with at least this many robots
 
 
-class TrackerOptions(OptionsBase, tag="tracker"):
+class TrackerOptions(OptionsBase, frozen=True, tag="tracker"):
     ros2: str | None = None  # ROS 2 config (TOML): layout and topics
     rate: float = 20.0  # truth messages per second
     smoothing: float = 0.0  # the object's position averaged over this many seconds
 
 
-class AgentOptions(OptionsBase, tag="agent"):
+class AgentOptions(OptionsBase, frozen=True, tag="agent"):
     key: str | None = None  # bus key (None: a random one)
     hal: HalKind = "simulated"
     hal_config: str | None = None  # scarab: the robot's ROS 2 config (TOML)
 
 
-class SupervisorOptions(OptionsBase, tag="supervisor"):
+class SupervisorOptions(OptionsBase, frozen=True, tag="supervisor"):
     report: str | None = None  # the run report (JSON), written at the end
     trace: str | None = None  # the per-tick trace (JSON), written at the end
     wait_start: bool = False  # start idle; wait for a start flag
     exit_when_done: bool = False
 
 
-class DashboardOptions(OptionsBase, tag="dashboard"):
+class DashboardOptions(OptionsBase, frozen=True, tag="dashboard"):
     host: str = "127.0.0.1"
     port: int = 8080
 
 
-class RecordOptions(OptionsBase, tag="record"):
+class RecordOptions(OptionsBase, frozen=True, tag="record"):
     out: str  # the bag's folder (must not exist)
 
 

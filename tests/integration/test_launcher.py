@@ -159,14 +159,14 @@ def test_each_process_gets_its_own_credential(tmp_path):
 
     path = tmp_path / "host.toml"
     path.write_text(
-        'robot_keys = ["r01", "r02"]\ntracker_smoothing = 2\n'
+        'robot_keys = ["r01", "r02"]\n[tracker]\nsmoothing = 2\n'
         '[security]\nagents = "robot-{key}.toml"\nsupervisor = "/etc/swarm/supervisor.toml"\n'
     )
     plan = host_plan(UpOptions(no_dashboard=True), Scenario(), load_host_config(path))
     assert plan.env("agents", "r02") == {security.ENV: str(tmp_path / "robot-r02.toml")}
     assert plan.env("supervisor") == {security.ENV: "/etc/swarm/supervisor.toml"}
     assert plan.env("world") is None
-    assert plan.tracker_smoothing == 2.0  # a TOML integer is a number too
+    assert plan.tracker.smoothing == 2.0  # a TOML integer is a number too
     path.write_text('[security]\nrobots = "x.toml"\n')
     with pytest.raises(ValueError, match="robots"):
         load_host_config(path)

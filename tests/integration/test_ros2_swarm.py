@@ -42,6 +42,8 @@ def test_scarab_agents_cage_and_transport_the_torus_as_in_a_lab(procs, router, r
     common = ["--connect", router, "--run", run_id, "--scenario", str(scenario)]
     procs.start("lab", "world", *common, "--ros2", "--no-truth")
     report = tmp_path / "report.json"
+    host = tmp_path / "host.toml"  # the simulated tracker's 2.5 cm noise (swarm/sim/tracker.py)
+    host.write_text("[tracker]\nsmoothing = 2.0\n")
     up = procs.start(
         "up",
         "up",
@@ -50,8 +52,8 @@ def test_scarab_agents_cage_and_transport_the_torus_as_in_a_lab(procs, router, r
         "tracker,supervisor,agents",
         "--hal",
         "scarab",
-        "--tracker-smoothing",  # the simulated tracker's 2.5 cm noise (swarm/sim/tracker.py)
-        "2.0",
+        "--host-config",
+        str(host),
         "--runs-dir",
         str(tmp_path / "runs"),
         "--report",

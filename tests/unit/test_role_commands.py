@@ -81,7 +81,7 @@ def test_a_scarab_host_gives_its_ros2_configs_to_world_tracker_and_agents(tmp_pa
             peers=["tcp/10.0.0.2:7447"],
             hal="scarab",
             hal_config="/etc/robot.toml",
-            tracker_smoothing=2.0,
+            tracker=rs.TrackerOptions(smoothing=2.0),
         )
     )
     commands = _commands(options, tmp_path)
