@@ -175,6 +175,7 @@ def _run(
             progress=not args.no_progress,
             seeds=block,
             record=args.record,
+            cluster=args.cluster,
         )
     except KeyboardInterrupt:
         print("interrupted: finished trials are kept; run the same command to resume")
@@ -237,6 +238,12 @@ def _batch_options(settable: bool = True) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(add_help=False)
     p.add_argument("--out", help="results folder (default results/<experiment>); resumable")
     p.add_argument("--workers", type=int, help="parallel trials (default: every core)")
+    p.add_argument(
+        "--cluster",
+        metavar="ADDRESS",
+        help="run the trials on a Dask scheduler (tcp://HOST:8786) or on Slurm (slurm, needs "
+        "dask-jobqueue); default: a local Dask cluster of --workers processes",
+    )
     p.add_argument(
         "--seeds",
         choices=list(SEED_BLOCKS),

@@ -11,7 +11,6 @@ its protocol forbids.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import platform
 import shutil
@@ -21,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm.experiment import ledger
+from swarm.experiment.cluster import trial_cluster
 from swarm.experiment.provenance import provenance
 from swarm.experiment.records import append_record, read_records
 from swarm.experiment.trials import Trial
@@ -80,6 +80,13 @@ def _guarded_trial(
         return trial, None, repr(exc)
 
 
+def _crashed(
+    job: tuple[Trial, Path | None, Path | None], why: str
+) -> tuple[Trial, dict[str, Any] | None, str]:
+    """What `_guarded_trial` gives for a trial whose worker died under it (twice)."""
+    return job[0], None, why
+
+
 def load_results(path: Path) -> list[dict[str, Any]]:
     """The run reports in a results file; a torn last line (killed mid-write) is skipped."""
     return read_records(path)
@@ -103,6 +110,7 @@ def run_batch(
     progress: bool = True,
     seeds: str | None = None,
     record: bool = False,
+    cluster: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run every trial not yet in FOLDER/results.jsonl; each finished trial is appended as it
     completes, so a second call with the same trials only runs what is missing (resume).
@@ -116,6 +124,8 @@ def run_batch(
         seeds: the seed block the trials drew from: a batch the ledger's protocol forbids is
             refused (`ledger.SealedBlockError`) before anything runs.
         record: record each trial run now as a bag in FOLDER/bags/<trial id>.
+        cluster: where the trials run (`trial_cluster`): None, a local Dask cluster of
+            `workers` processes; a scheduler's address (tcp://HOST:8786); or "slurm".
 
     Returns:
         Every row of FOLDER/results.jsonl, old and new.
@@ -156,16 +166,14 @@ def run_batch(
     )
     failures = 0
     ok = sum(1 for r in load_results(results) if r["id"] in wanted and r["success"])
-    # Spawned workers: no state (or Zenoh runtime, whose threads do not survive a fork) inherited
-    # from this process.
-    # Leaving the `with` terminates them, so Ctrl-C stops a batch at once; finished trials stay.
+    # Leaving the `with` stops the workers, so Ctrl-C stops a batch at once; finished trials,
+    # written here by the client as they come, stay.
     interrupted = True
     try:
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        with trial_cluster(cluster, workers) as runner:
             try:
-                for trial, row, error in pool.imap_unordered(
-                    _guarded_trial, [(t, traces, bags) for t in todo]
-                ):
+                jobs = [(t, traces, bags) for t in todo]
+                for trial, row, error in runner.run(_guarded_trial, jobs, _crashed):
                     if row is None:
                         failures += 1
                         print(f"trial {trial.id} crashed: {error}", file=sys.stderr)
@@ -190,6 +198,7 @@ def run_batch(
                 "crashed": failures,
                 "interrupted": interrupted,
                 "workers": workers,
+                "cluster": cluster or "local",
                 "seeds": seeds,  # the seed block (swarm/experiment/ledger.py) the trials drew from
                 "seed_base": None if seeds is None else ledger.seed_base(seeds),
                 "wall_time": time.monotonic() - t0,

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -356,3 +357,102 @@ def test_a_realtime_trial_runs_as_swarm_up_and_lands_in_the_results(tmp_path):
     (line,) = [json.loads(x) for x in (out / "batches.jsonl").read_text().splitlines()]
     assert line["workers"] == 1 and line["ran"] == 1
     assert list((out / "realtime").glob("*/trial*/report.json"))
+
+
+@pytest.mark.timeout(300)
+def test_a_batch_on_a_dask_scheduler_gives_the_local_rows_and_survives_a_dead_worker(tmp_path):
+    """`--cluster tcp://...`: a real scheduler and two worker processes on loopback. The rows
+    are the local cluster's, seed for seed; a worker killed mid-batch loses nothing (its trial
+    runs again on the other)."""
+    import os
+    import socket
+
+    from dask.distributed import Client
+
+    from swarm.run.processes import free_port
+
+    def wait_port(port: int) -> None:
+        deadline = time.monotonic() + 60
+        while socket.socket().connect_ex(("127.0.0.1", port)) != 0:
+            assert time.monotonic() < deadline, "the scheduler never listened"
+            time.sleep(0.2)
+
+    port = free_port()
+    dask_cli = str(Path(sys.executable).parent / "dask")
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [
+        subprocess.Popen(
+            [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
+    try:
+        wait_port(port)
+        for _ in range(2):
+            procs.append(
+                subprocess.Popen(
+                    [
+                        dask_cli,
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--no-dashboard",
+                        "--no-nanny",
+                    ],
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                )
+            )
+        with Client(address) as client:
+            client.wait_for_workers(2, timeout=60)
+            pids = client.run(os.getpid)
+        trials = ex.table2_trials(
+            ["torus"],
+            [5, 13],
+            {("torus", "small"): 2, ("torus", "large"): 2},
+            ex.seed_base("tuning"),
+            12.0,
+            rows=["alone"],
+        )
+        (tmp_path / "seed-ledger.jsonl").touch()
+        killed = []
+
+        def kill_one_worker_after_the_first_row(rows_file: Path) -> None:
+            while not rows_file.exists() or rows_file.read_text().count("\n") < 1:
+                time.sleep(0.05)
+            victim = sorted(pids.values())[0]
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+        import threading
+
+        remote = tmp_path / "remote"
+        remote.mkdir()
+        killer = threading.Thread(
+            target=kill_one_worker_after_the_first_row, args=(remote / "results.jsonl",)
+        )
+        killer.start()
+        far = batch.run_batch(trials, remote, progress=False, cluster=address)
+        killer.join(10)
+        near = batch.run_batch(trials, tmp_path / "local", workers=2, progress=False)
+    finally:
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    assert killed, "no worker was killed"
+    assert len(far) == len(near) == len(trials) == 4
+    ignore = {"wall_time", "provenance"}
+    by_id = {r["id"]: r for r in near}
+    for row in far:
+        assert {k: v for k, v in row.items() if k not in ignore} == {
+            k: v for k, v in by_id[row["id"]].items() if k not in ignore
+        }
+    batches = [json.loads(line) for line in (remote / "batches.jsonl").read_text().splitlines()]
+    assert batches[-1]["cluster"] == address and batches[-1]["crashed"] == 0
