@@ -130,9 +130,8 @@ def _sweep(args: argparse.Namespace) -> int:
     block, seed = _seed_block(args, "sweep")
     controller, scenario = _settings(args.set)
     sizes: list[str | int] = [s if s.startswith("n_") else int(s) for s in _names(args.sizes)]
-    trials = ex.sweep_trials(
-        args.param,
-        [_value(v) for v in args.values.split(",")],
+    trials = ex.grid_trials(
+        _axes(args),
         _names(args.objects),
         sizes,
         args.trials,
@@ -141,8 +140,26 @@ def _sweep(args: argparse.Namespace) -> int:
         controller,
         scenario,
     )
-    args.out = args.out or str(Path("results") / f"sweep-{args.param}")
-    return _run("sweep", trials, args, block, args.param)
+    parameter = trials[0].experiment.removeprefix("sweep-")
+    args.out = args.out or str(Path("results") / f"sweep-{parameter}")
+    return _run("sweep", trials, args, block, parameter)
+
+
+def _axes(args: argparse.Namespace) -> dict[str, list[object]]:
+    """The sweep's axes: `--param NAME --values V1,V2` (one), or `--grid NAME=V1,V2` (each)."""
+    if args.grid and (args.param or args.values):
+        raise ValueError("sweep takes --param/--values or --grid, not both")
+    if not args.grid:
+        if not (args.param and args.values):
+            raise ValueError("sweep needs --param NAME --values V1,V2,... or --grid NAME=V1,V2")
+        return {args.param: [_value(v) for v in args.values.split(",")]}
+    axes: dict[str, list[object]] = {}
+    for item in args.grid:
+        name, sep, values = item.partition("=")
+        if not sep or not name or not values or name in axes:
+            raise ValueError(f"--grid wants NAME=V1,V2,... once per name, got {item!r}")
+        axes[name] = [_value(v) for v in values.split(",")]
+    return axes
 
 
 def _run(
@@ -314,9 +331,18 @@ def add_experiment_command(sub: argparse._SubParsersAction) -> None:
     fa.add_argument("--duration", type=float, default=600.0, help="simulated timeout (s)")
     fa.set_defaults(handler=_faults)
 
-    sw = verbs.add_parser("sweep", parents=[batch], help="E3/E4: one parameter over values")
-    sw.add_argument("--param", required=True, help="a controller parameter or scenario key")
-    sw.add_argument("--values", required=True, help="comma-separated values")
+    sw = verbs.add_parser(
+        "sweep", parents=[batch], help="E3/E4: one parameter over values, or a grid of several"
+    )
+    sw.add_argument("--param", help="a controller parameter or scenario key")
+    sw.add_argument("--values", help="comma-separated values")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        metavar="NAME=V1,V2",
+        help="an axis of a grid (repeatable; every combination runs): a controller parameter, "
+        "a scenario key, or link.FIELD / link.KIND.FIELD (link.delay_ms=0,50,100)",
+    )
     sw.add_argument("--objects", default="torus,L")
     sw.add_argument("--sizes", default="n_min,n_max,20", help="team sizes")
     sw.add_argument("--trials", type=int, default=5, help="trials per cell")

@@ -294,15 +294,21 @@ def faults_markdown(rows: list[Row]) -> str:
 
 
 def sweep_markdown(rows: list[Row], parameter: str) -> str:
-    """E3: success per parameter value, object and team size."""
+    """E3/E4: success per value of the sweep's axes (`parameter`, or `A+B` for a grid), object
+    and team size."""
+    axes = parameter.split("+")
     lines = _header(
-        f"{parameter} | object | n | trials | success | Wilson 95 % | t closure "
+        f"{' | '.join(axes)} | object | n | trials | success | Wilson 95 % | t closure "
         "| t success | regressions | overlap ticks"
     )
-    key = lambda r: (str(r["labels"][parameter]), r["labels"]["object"], r["labels"]["n"])  # noqa: E731
-    for (value, obj, n), group in sorted(group_rows(rows, key).items()):
+
+    def key(r: Row) -> tuple[Any, ...]:
+        labels = r["labels"]
+        return (*(str(labels[a]) for a in axes), labels["object"], labels["n"])
+
+    for cell, group in sorted(group_rows(rows, key).items()):
         lines.append(
-            f"| {value} | {obj} | {n} | {len(group)} | {_rate(group)} "
+            f"| {' | '.join(str(v) for v in cell)} | {len(group)} | {_rate(group)} "
             f"| {_median(group, 't_first_closure')} | {_median(group, 't_success')} "
             f"| {_mean_sd(group, 'mode_regressions', 1)} | {sum(r['overlaps'] for r in group)} |"
         )
@@ -319,13 +325,15 @@ def sweeps_summary(folder: Path, defaults: dict[str, Any]) -> str:
     ]
     for path in sorted(folder.glob("sweep-*/results.jsonl")):
         parameter = path.parent.name.removeprefix("sweep-")
+        axes = parameter.split("+")  # a grid's axes
         rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-        values = list(dict.fromkeys(r["labels"][parameter] for r in rows))  # in run order
-        for value in values:
-            group = [r for r in rows if r["labels"][parameter] == value]
+        cells = list(dict.fromkeys(tuple(r["labels"][a] for a in axes) for r in rows))
+        for cell in cells:  # in run order
+            group = [r for r in rows if tuple(r["labels"][a] for a in axes) == cell]
             wins = sum(bool(r["success"]) for r in group)
             regressions = statistics.fmean(r["mode_regressions"] or 0 for r in group)
-            default = "yes" if defaults.get(parameter) == value else ""
+            value = " / ".join(str(v) for v in cell)
+            default = "yes" if len(axes) == 1 and defaults.get(parameter) == cell[0] else ""
             lines.append(
                 f"| `{parameter}` | {value} | {wins}/{len(group)} | {regressions:.1f} "
                 f"| {_median(group, 't_success')} | {sum(r['overlaps'] for r in group)} "

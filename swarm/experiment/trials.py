@@ -10,6 +10,7 @@ tables and figures are made from what it leaves (`swarm/experiment/results.py`, 
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 from collections.abc import Iterable
@@ -18,6 +19,7 @@ from typing import Any
 
 from swarm.control.params import ControllerParams
 from swarm.experiment.ledger import DEFAULT_BLOCK, seed_base
+from swarm.protocol.link import LinkSpec, parse_link
 from swarm.scenario.config import Scenario
 from swarm.scenario.faults import Fault
 from swarm.scenario.shapes import PAPER_OBJECTS
@@ -302,12 +304,33 @@ def sweep_trials(
     scenario: dict[str, Any] | None = None,
 ) -> list[Trial]:
     """E3: Table II's setup at a few team sizes for each value of one controller parameter, or
-    of one scenario key (E4: `link`, the link model's presets)."""
+    of one scenario key (E4: `link`, the link model's presets): a grid of one axis."""
+    return grid_trials(
+        {parameter: list(values)}, objects, sizes, trials, seed, duration, controller, scenario
+    )
+
+
+def grid_trials(
+    axes: dict[str, list[Any]],
+    objects: Iterable[str] = ("torus", "L"),
+    sizes: Iterable[str | int] = ("n_min", "n_max", N_TOP),
+    trials: int = 5,
+    seed: int = seed_base("tuning"),
+    duration: float = 600.0,
+    controller: dict[str, Any] | None = None,
+    scenario: dict[str, Any] | None = None,
+) -> list[Trial]:
+    """Table II's setup at a few team sizes for every combination of the axes' values (their
+    Cartesian product, in the axes' order): each axis a controller parameter, a scenario key,
+    or a path into a scenario table (`set_axis`). The experiment is `sweep-A+B+...`."""
+    if not axes or any(not values for values in axes.values()):
+        raise ValueError(f"a grid needs at least one axis, each with values, got {axes}")
+    experiment = "sweep-" + "+".join(axes)
     out = []
-    keys = set(Scenario.__struct_fields__) - {"controller"}
-    for value in values:
+    for combination in itertools.product(*axes.values()):
         params, extra = {**(controller or {})}, {**(scenario or {})}
-        (extra if parameter in keys else params)[parameter] = value
+        for axis, value in zip(axes, combination, strict=True):
+            set_axis(axis, value, params, extra)
         for obj in objects:
             n_min, n_max = team_sizes(obj, params)
             named = {"n_min": n_min, "n_max": n_max}
@@ -315,9 +338,40 @@ def sweep_trials(
             for n in ns:
                 for i in range(trials):
                     sc = e1_scenario(obj, n, seed + 1000 * n + i, duration, params, extra)
-                    labels = {parameter: value, "object": obj, "n": n}
-                    out.append(Trial(f"sweep-{parameter}", sc.as_dict(), labels))
+                    labels = {**dict(zip(axes, combination, strict=True)), "object": obj, "n": n}
+                    out.append(Trial(experiment, sc.as_dict(), labels))
     return out
+
+
+# The link model's fields that `link.FIELD` sets on every kind a robot's Wi-Fi carries.
+_WIRELESS = ("state", "sensors", "task")
+
+
+def set_axis(axis: str, value: Any, controller: dict[str, Any], scenario: dict[str, Any]) -> None:
+    """Set one grid axis: a scenario key (`link`), a controller parameter (`gain_orbit`), or a
+    path into a scenario table: `link.state.delay_ms`, `link.outage_s`, and `link.delay_ms`
+    for that field of every wireless kind (state, sensors, task)."""
+    keys = set(Scenario.__struct_fields__) - {"controller"}
+    head, _, rest = axis.partition(".")
+    if not rest:
+        (scenario if axis in keys else controller)[axis] = value
+        return
+    if head != "link":
+        raise ValueError(f"grid axis {axis!r}: only the link table takes a path (link.FIELD)")
+    table = scenario.get("link", "off")
+    table = {"preset": table} if isinstance(table, str) else {**table}
+    parts = rest.split(".")
+    if len(parts) == 1 and parts[0] in LinkSpec.__struct_fields__:
+        for kind in _WIRELESS:
+            table[kind] = {**table.get(kind, {}), parts[0]: value}
+    elif len(parts) == 1:
+        table[parts[0]] = value
+    elif len(parts) == 2:
+        table[parts[0]] = {**table.get(parts[0], {}), parts[1]: value}
+    else:
+        raise ValueError(f"grid axis {axis!r}: link.FIELD or link.KIND.FIELD")
+    parse_link(table, f"grid axis {axis}")  # a bad field or value fails here, named
+    scenario["link"] = table
 
 
 # The ways a fault study fails a robot (kind, body), drawn uniformly per failed robot.

@@ -16,6 +16,7 @@ from swarm.experiment import trials as ex
 from swarm.experiment.ledger import SEED_BLOCKS, block_of_seed, read_ledger
 from swarm.experiment.stats import wilson
 from swarm.experiment.tables import sweeps_summary, table2_markdown
+from swarm.scenario.config import Scenario
 
 
 def test_wilson_interval_matches_known_values():
@@ -456,3 +457,31 @@ def test_a_batch_on_a_dask_scheduler_gives_the_local_rows_and_survives_a_dead_wo
         }
     batches = [json.loads(line) for line in (remote / "batches.jsonl").read_text().splitlines()]
     assert batches[-1]["cluster"] == address and batches[-1]["crashed"] == 0
+
+
+def test_a_grid_runs_every_combination_of_its_axes_with_the_link_set_per_kind():
+    grid = ex.grid_trials(
+        {"link.delay_ms": [0, 50, 100], "link.loss": [0, 0.1], "gain_orbit": [0.35]},
+        ["torus"],
+        ["n_min"],
+        trials=2,
+    )
+    assert (
+        len(grid) == 3 * 2 * 1 * 2
+        and grid[0].experiment == "sweep-link.delay_ms+link.loss+gain_orbit"
+    )
+    cells = {(t.labels["link.delay_ms"], t.labels["link.loss"]) for t in grid}
+    assert cells == set(itertools.product([0, 50, 100], [0, 0.1]))
+    t = next(t for t in grid if t.labels["link.delay_ms"] == 50 and t.labels["link.loss"] == 0.1)
+    link = Scenario(**t.scenario).link_config()
+    for kind in ("state", "sensors", "task"):  # a robot's Wi-Fi carries these
+        assert (link.spec(kind).delay_ms, link.spec(kind).loss) == (50, 0.1)
+    assert link.command.clean and t.scenario["controller"]["gain_orbit"] == 0.35
+    one = ex.sweep_trials("link", ["off", "wifi-lab"], ["torus"], ["n_min"], trials=1)
+    assert [t.id for t in one] == [
+        t.id for t in ex.grid_trials({"link": ["off", "wifi-lab"]}, ["torus"], ["n_min"], 1)
+    ]
+    with pytest.raises(ValueError, match=r"link\.state\.lag"):
+        ex.grid_trials({"link.state.lag": [1]}, ["torus"], ["n_min"], 1)
+    with pytest.raises(ValueError, match="only the link table"):
+        ex.grid_trials({"controller.gain_orbit": [1]}, ["torus"], ["n_min"], 1)

@@ -175,8 +175,15 @@ def test_experiment_verbs_keep_their_defaults_and_the_old_spellings():
     assert (t3.rows, t3.trials, t3.duration) == ("alone,both,paper", 10, 400.0)
     assert _parse(["experiment", "faults", "--sizes", "1"]).extra == "1"
     assert _parse(["experiment", "ablation", "--rows", "alone"]).row == "alone"
-    with pytest.raises(SystemExit):
-        _parse(["experiment", "sweep", "--values", "1,2"])  # --param is required
+    lone = _parse(["experiment", "sweep", "--values", "1,2"])  # no --param, no --grid
+    with pytest.raises(ValueError, match="sweep needs --param"):
+        lone.handler(lone)
+    both = _parse(["experiment", "sweep", "--param", "a", "--values", "1", "--grid", "b=2"])
+    with pytest.raises(ValueError, match="not both"):
+        both.handler(both)
+    twice = _parse(["experiment", "sweep", "--grid", "a=1", "--grid", "a=2"])
+    with pytest.raises(ValueError, match="once per name"):
+        twice.handler(twice)
 
 
 def test_the_dashboard_port_of_a_host_file_is_used_and_the_command_line_wins(tmp_path):
