@@ -2,8 +2,8 @@
 
 Like an ARGoS experiment file: the object, the robots' start region, the trajectory, the clock and
 the seed, plus optional overrides of controller parameters. An object may be one of
-`swarm.scenario.shapes.NAMED` (`torus`, `L`, `box`, `tee`, `beam`), or a path to a TOML file with an
-`[object]` table: `vertices = [[x, y], ...]`, `mass`, `friction`.
+`swarm.scenario.shapes.NAMED` (`torus`, `L`, `box`, `tee`, `beam`, `crescent`, `rod`, `wedge`), or a
+path to a TOML file with an `[object]` table: `vertices = [[x, y], ...]`, `mass`, `friction`.
 """
 
 from __future__ import annotations

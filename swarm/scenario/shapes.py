@@ -1,5 +1,5 @@
-"""Object descriptions: the torus (a ring), the L shape, three shapes of our own (a box, a T and a
-beam) and any simple polygon.
+"""Object descriptions: the torus (a ring), the L shape, shapes of our own (a box, a T, a beam, a
+concave crescent, a long thin rod, a wedge with a sharp corner) and any simple polygon.
 
 Everything the caging controller needs from an object is *computed* from its outline, never typed
 in: D_min (the smallest gap it passes through, i.e. the minimum width of its convex hull), D_max
@@ -192,6 +192,44 @@ def beam(
     return ObjectShape("beam", shape.outline, mass=mass, friction=friction)
 
 
+def crescent(
+    width: float = 0.9,
+    depth: float = 0.7,
+    arm: float = 0.18,
+    mass: float = 3.0,
+    friction: float = 0.5,
+) -> ObjectShape:
+    """A concave U: a bay `width − 2 arm` wide and `depth − arm` deep, open on one side, in
+    which a robot fits (beyond the paper)."""
+    if not (0.0 < 2 * arm < width and 0.0 < arm < depth):
+        raise ValueError(f"crescent: need 0 < 2 arm < width and arm < depth, got {arm}")
+    w, d, a = width, depth, arm
+    outline = np.array(
+        [[0, 0], [w, 0], [w, d], [w - a, d], [w - a, a], [a, a], [a, d], [0, d]], dtype=float
+    )
+    return ObjectShape("crescent", outline, mass=mass, friction=friction)
+
+
+def rod(
+    length: float = 1.2, width: float = 0.15, mass: float = 2.0, friction: float = 0.5
+) -> ObjectShape:
+    """A long thin bar: D_min its width, so the cage's gaps must be narrower than the bar
+    (beyond the paper)."""
+    shape = box(length, width, mass, friction)
+    return ObjectShape("rod", shape.outline, mass=mass, friction=friction)
+
+
+def wedge(
+    length: float = 1.0, apex_deg: float = 20.0, mass: float = 2.0, friction: float = 0.5
+) -> ObjectShape:
+    """An isosceles triangle with a sharp corner of `apex_deg` degrees (beyond the paper)."""
+    if not (length > 0.0 and 0.0 < apex_deg < 90.0):
+        raise ValueError(f"wedge: need length > 0 and 0 < apex_deg < 90, got {apex_deg}")
+    half = length * math.tan(math.radians(apex_deg) / 2)
+    outline = np.array([[0, -half], [length, 0], [0, half]], dtype=float)
+    return ObjectShape("wedge", outline, mass=mass, friction=friction)
+
+
 # The objects a scenario names (any other is a path to an object file).
 NAMED: dict[str, Callable[[], ObjectShape]] = {
     "torus": torus,
@@ -199,5 +237,8 @@ NAMED: dict[str, Callable[[], ObjectShape]] = {
     "box": box,
     "tee": tee,
     "beam": beam,
+    "crescent": crescent,
+    "rod": rod,
+    "wedge": wedge,
 }
 PAPER_OBJECTS = ("torus", "L")

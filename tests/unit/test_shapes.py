@@ -102,3 +102,36 @@ def test_the_shapes_beyond_the_paper_span_convex_notched_and_large():
     assert beam().d_min == pytest.approx(0.6) and 50 <= cage.n_min <= 100 < cage.n_max
     assert team_top("beam") == 100 and team_top("L") == 20
     assert team_top("box") == Scenario(object="box").cage().n_max + 4
+
+
+def test_a_concave_a_long_thin_and_a_sharp_cornered_object():
+    """The crescent's bay holds a robot (the L's notch, deeper); the rod's D_min is its width, so
+    its cage needs gaps narrower than the bar; the wedge's apex is 20 degrees. Each has a team
+    range, and a scenario file may name each."""
+    import math
+
+    import shapely
+
+    from swarm.scenario.config import Scenario
+    from swarm.scenario.shapes import NAMED, crescent, rod, wedge
+
+    c = crescent()
+    bay = 0.9 - 2 * 0.18
+    assert bay > 2 * 0.15 + 0.1  # a SCARAB's fender fits in it with room to spare
+    assert shapely.Polygon(c.outline).convex_hull.area > 1.5 * c.area
+    r = rod()
+    assert r.d_min == pytest.approx(0.15) and r.d_max > 8 * r.d_min
+    w = wedge()
+    a, apex, b = w.outline[np.argsort(w.outline[:, 0])][[0, 2, 1]]
+    u, v = a - apex, b - apex
+    angle = math.degrees(math.acos(u @ v / (np.linalg.norm(u) * np.linalg.norm(v))))
+    assert angle == pytest.approx(20.0)
+    for name in ("crescent", "rod", "wedge"):
+        assert name in NAMED
+        cage = Scenario(object=name).cage()
+        fewest, most = Scenario(object=name).team_range()
+        assert fewest <= cage.n_min < cage.n_max <= most
+    with pytest.raises(ValueError, match="crescent"):
+        crescent(width=0.3, arm=0.2)
+    with pytest.raises(ValueError, match="wedge"):
+        wedge(apex_deg=95.0)
