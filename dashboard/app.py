@@ -23,6 +23,7 @@ from dashboard.scene import FloorScene
 from swarm.control.modes import Mode
 from swarm.protocol import bus
 from swarm.protocol.messages import (
+    ControlFlag,
     LauncherCommand,
     ReplayControl,
     ReplayPosition,
@@ -157,14 +158,16 @@ class Dashboard:
 
     def send_control(
         self,
-        flag: Literal["start", "hold", "resume", "abort"] | None = None,
+        flag: ControlFlag | None = None,
         trajectory: Trajectory | None = None,
+        operator: str = "",
     ) -> None:
         self._seq += 1
+        control = SupervisorControl(
+            seq=self._seq, flag=flag, trajectory=trajectory, operator=operator
+        )
         self.session.put(
-            self.keys.supervisor_control,
-            encode(SupervisorControl(seq=self._seq, flag=flag, trajectory=trajectory)),
-            **bus.qos("supervisor_control"),
+            self.keys.supervisor_control, encode(control), **bus.qos("supervisor_control")
         )
         log.info("sent %s%s", flag or "", f" trajectory={trajectory.kind}" if trajectory else "")
 
@@ -213,11 +216,21 @@ class Dashboard:
             self.start_button = g.add_button("Start", color="green", icon=None)
             self.hold_button = g.add_button("Hold")
             self.resume_button = g.add_button("Resume")
-            self.estop_button = g.add_button("E-STOP", color="red", hint="abort: every robot stops")
+            self.estop_button = g.add_button(
+                "E-STOP", color="red", hint="abort: every robot stops, latched until a re-arm"
+            )
+            self.rearm_button = g.add_button(
+                "Re-arm", hint="clear the E-STOP: a new task, idle until Start", disabled=True
+            )
             self.start_button.on_click(lambda _: self.send_control("start"))
             self.hold_button.on_click(lambda _: self.send_control("hold"))
             self.resume_button.on_click(lambda _: self.send_control("resume"))
-            self.estop_button.on_click(lambda _: self.send_control("abort"))
+            self.estop_button.on_click(
+                lambda event: self.send_control("abort", operator=_operator(event))
+            )
+            self.rearm_button.on_click(
+                lambda event: self.send_control("rearm", operator=_operator(event))
+            )
         with g.add_folder("Trajectory"):
             self.in_force = g.add_markdown("**In force:** –")
             self.kind = g.add_dropdown(
@@ -232,8 +245,8 @@ class Dashboard:
                 "Amplitude (m)", min=0.0, max=1.5, step=0.05, initial_value=0.5
             )
             self.click_sets_goal = g.add_checkbox("Click floor sets goal", initial_value=True)
-            apply = g.add_button("Apply trajectory")
-            apply.on_click(lambda _: self.send_control(trajectory=self._trajectory()))
+            self.apply_button = g.add_button("Apply trajectory")
+            self.apply_button.on_click(lambda _: self.send_control(trajectory=self._trajectory()))
         with g.add_folder("Robots"):
             add = g.add_button("Add robot")
             remove = g.add_button("Remove a robot")
@@ -374,6 +387,13 @@ class Dashboard:
             verdict = {"success": "SUCCESS —", "failure": "FAILURE —", "aborted": "ABORTED —"}.get(
                 status.phase, status.phase
             )
+            if status.estop is not None:
+                latch = status.estop
+                by = f" by {latch.operator}" if latch.operator else ""
+                lines.append(
+                    f"**E-STOP LATCHED** at t={latch.stamp:.1f} s ({latch.wall}){by} — every "
+                    "robot stopped; Re-arm to go on"
+                )
             lines += [
                 f"**Phase:** {verdict} {status.reason}",
                 f"**Time:** {status.stamp:.1f} s · **robots alive:** {status.robots_alive}",
@@ -388,6 +408,10 @@ class Dashboard:
                 f"**Overlaps now:** {truth.overlaps} · **contacts:** {truth.object_contacts}"
             )
         self.status_md.content = "\n\n".join(lines) or "waiting for the swarm…"
+        latched = status is not None and status.estop is not None
+        for button in (self.start_button, self.hold_button, self.resume_button, self.apply_button):
+            button.disabled = latched  # the supervisor refuses them until a re-arm
+        self.rearm_button.disabled = not latched
         keys = tuple(sorted(states)) or ("-",)
         if tuple(self.robot_pick.options) != keys:
             self.robot_pick.options = keys
@@ -426,6 +450,11 @@ class Dashboard:
         finally:
             bus.undeclare_all(*self._entities)
             self.server.stop()
+
+
+def _operator(event: viser.GuiEvent) -> str:
+    """Who pressed a control: the page's viser client."""
+    return "dashboard" if event.client is None else f"dashboard client {event.client.client_id}"
 
 
 def _set(handle: Any, value: Any) -> None:

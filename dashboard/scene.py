@@ -21,6 +21,7 @@ MODE_COLOURS = {
     Mode.TRANSPORT: (30, 180, 80),  # green
 }
 UNKNOWN_COLOUR = (150, 150, 150)
+STOPPED_COLOUR = (60, 60, 60)  # every robot while the task is aborted (the E-STOP)
 DEFAULT_ROBOT_RADIUS = 0.15  # m, until the world says (its WorldInfo)
 
 
@@ -92,14 +93,18 @@ class FloorScene:
         path: np.ndarray | None,
         show_links: bool,
     ) -> None:
-        """One frame: robots coloured by the mode they publish, the object, the cage and the
+        """One frame: robots coloured by the mode they publish (dark grey: stopped by an abort),
+        the object, the cage and the
         reference the task carries, the object's path so far, the i± links."""
         s = self.server.scene
         n = len(truth.robots)
         pos = np.array([[r.x, r.y, 0.0] for r in truth.robots], dtype=np.float32).reshape(-1, 3)
+        stopped = task is not None and task.flag == "abort"
         colours = np.array(
             [
-                MODE_COLOURS.get(Mode(states[r.key].mode), UNKNOWN_COLOUR)
+                STOPPED_COLOUR
+                if stopped
+                else MODE_COLOURS.get(Mode(states[r.key].mode), UNKNOWN_COLOUR)
                 if r.key in states
                 else UNKNOWN_COLOUR
                 for r in truth.robots

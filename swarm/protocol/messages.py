@@ -221,12 +221,27 @@ class Task(Message, frozen=True):
     cage_radius: Annotated[float, Meta(gt=0.0, le=100.0)] | None = None
 
 
+ControlFlag = Literal["start", "hold", "resume", "abort", "rearm"]
+Operator = Annotated[str, Meta(max_length=80)]
+
+
 class SupervisorControl(Message, frozen=True):
-    """Operator requests to the supervisor (dashboard, scripts): a flag and/or a new trajectory."""
+    """Operator requests to the supervisor (dashboard, scripts): a flag and/or a new trajectory.
+    `abort` is the E-STOP, which latches; nothing but `rearm` is obeyed until it is re-armed.
+    `operator` says who asked (a dashboard's client, a script's name)."""
 
     seq: Count
-    flag: Literal["start", "hold", "resume", "abort"] | None = None
+    flag: ControlFlag | None = None
     trajectory: Trajectory | None = None
+    operator: Operator = ""
+
+
+class EStop(Message, frozen=True):
+    """The E-STOP latch: pressed at run time `stamp` (`wall`: the UTC date and time), by whom."""
+
+    stamp: Time
+    wall: Annotated[str, Meta(max_length=40)]
+    operator: Operator = ""
 
 
 class SupervisorAck(Message, frozen=True):
@@ -251,6 +266,7 @@ class TaskStatus(Message, frozen=True):
     tracking_error: Finite | None = None
     rmse: Finite | None = None
     reason: str = ""
+    estop: EStop | None = None  # latched: every robot stopped until an operator re-arms
 
 
 # --- World ground truth (never read by agents) -------------------------------------------------

@@ -16,6 +16,7 @@ import numpy as np
 from swarm.control.modes import Mode
 from swarm.control.trajectory import reference
 from swarm.protocol.messages import (
+    EStop,
     RobotState,
     SupervisorControl,
     Task,
@@ -51,10 +52,32 @@ class SupervisorCore:
         """`setup`: what the scenario gives (`supervisor_setup`); `autostart`: start the task at
         once (else wait for a start flag); `trace`: keep a per-tick trace; `announce`: where
         task changes go (the bus node's broadcast)."""
+        self.setup = setup
         cage, offset = setup.cage, setup.offset
         self.cage, self.offset, self.duration = cage, offset, setup.duration
         self.robot_radius = setup.robot_radius
         self.announce = announce
+        self.task = Task(
+            # Wall-clock based, so a restarted supervisor's task outranks the one robots hold.
+            seq=int(time.time() * 1000),
+            stamp=0.0,
+            object=setup.obj,
+            trajectory=setup.trajectory,
+            flag="start" if autostart else "idle",
+            global_closure=False if setup.global_closure else None,
+            cage_radius=cage.radius,
+        )
+        self.now = 0.0
+        self.estop: EStop | None = None  # the E-STOP latch, until an operator re-arms
+        self.refused = 0  # operator requests refused while the E-STOP was latched
+        self.last_truth: WorldTruth | None = None
+        self.trace: list[dict[str, Any]] | None = [] if trace else None
+        self._new_run("idle" if not autostart else "approach")
+
+    def _new_run(self, phase: str) -> None:
+        """What one task's run measures and corrects, from the start: the judge, the
+        supervisor's corrections, the clocks and the verdict."""
+        setup, cage, offset = self.setup, self.cage, self.offset
         self.corrector = (
             None
             if setup.goal_correction is None
@@ -71,29 +94,16 @@ class SupervisorCore:
             else None
         )
         self.governor = None if setup.governor is None else ReferenceGovernor(setup.governor, cage)
-        self.task = Task(
-            # Wall-clock based, so a restarted supervisor's task outranks the one robots hold.
-            seq=int(time.time() * 1000),
-            stamp=0.0,
-            object=setup.obj,
-            trajectory=setup.trajectory,
-            flag="start" if autostart else "idle",
-            global_closure=False if setup.global_closure else None,
-            cage_radius=cage.radius,
-        )
         self.judge = Judge(cage, offset, setup.duration, setup.escape_verdict, setup.escape_test)
-        self.phase = "idle" if not autostart else "approach"
+        self.phase = phase
         self.reason = ""
         self.t_start: float | None = None
         self.t_end: float | None = None
-        self.now = 0.0
         self._wall_start = time.monotonic()
         self.done = threading.Event()
-        self.last_truth: WorldTruth | None = None
         self.tracked_error: float | None = None  # the tracked object's distance from c(t)
         self._tracked_sq = (0, 0.0)  # ticks and sum of squared tracked errors
         self.no_view = 0  # ticks without a tracker view: nothing decided on them
-        self.trace: list[dict[str, Any]] | None = [] if trace else None
 
     @property
     def metrics(self) -> Metrics:
@@ -134,7 +144,25 @@ class SupervisorCore:
         )
 
     def apply_control(self, msg: SupervisorControl) -> None:
-        """An operator's order: a new trajectory, hold, resume, abort or start."""
+        """An operator's order: a new trajectory, hold, resume, abort or start. Abort is the
+        E-STOP: it latches, and until an operator's `rearm` every other order is refused."""
+        who = f" by {msg.operator}" if msg.operator else ""
+        if self.estop is not None:
+            if msg.flag == "rearm":
+                self._rearm(who)
+            else:
+                self.refused += 1
+                log.warning(
+                    "refused %s%s: the E-STOP is latched (t=%.1f s%s); re-arm first",
+                    msg.flag or "a trajectory",
+                    who,
+                    self.estop.stamp,
+                    f", by {self.estop.operator}" if self.estop.operator else "",
+                )
+            return
+        if msg.flag == "rearm":
+            log.info("re-arm%s ignored: the E-STOP is not latched", who)
+            return
         traj = self.task.trajectory
         changes: dict[str, Any] = {}
         if msg.trajectory is not None:
@@ -160,12 +188,26 @@ class SupervisorCore:
             changes["flag"] = "start"
         elif msg.flag == "abort":
             changes["flag"] = "abort"
-            self._finish("aborted", "abort requested")
+            wall = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+            self.estop = EStop(stamp=self.now, wall=wall, operator=msg.operator)
+            log.warning("E-STOP latched at t=%.1f s%s: every robot stops", self.now, who)
+            self._finish("aborted", f"E-STOP{who}")
         elif msg.flag == "start" and self.task.flag in ("idle",):
             changes["flag"] = "start"
             self.phase = "approach"
         if changes:
             self._broadcast(**changes)
+
+    def _rearm(self, who: str) -> None:
+        """Clear the E-STOP latch: a new task, idle, on the same path but not anchored (a start
+        anchors it where the object then is), judged as a run of its own."""
+        log.warning("E-STOP re-armed%s: idle until a start", who)
+        self.estop = None
+        self._new_run("idle")
+        traj = msgspec.structs.replace(
+            self.task.trajectory, origin=None, t0=None, paused=0.0, held_since=None
+        )
+        self._broadcast(flag="idle", trajectory=traj)
 
     # --- one tick ----------------------------------------------------------------------------
 
@@ -281,4 +323,12 @@ class SupervisorCore:
             "goal_corrections": self.corrections,
             "supervisor_pose_source": POSE_SOURCE,
             "ticks_without_tracker_view": self.no_view,
+            **self._estop_report(),
         }
+
+    def _estop_report(self) -> dict[str, Any]:
+        """The E-STOP's part of the run report, in a run that had one."""
+        if self.estop is None and not self.refused:
+            return {}
+        latch = None if self.estop is None else msgspec.structs.asdict(self.estop)
+        return {"estop": latch, "refused_while_latched": self.refused}

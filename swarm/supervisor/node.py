@@ -143,9 +143,6 @@ class Supervisor:
         msg = self.control_inbox.decode(str(sample.key_expr), bus.payload_of(sample))
         if msg is None:
             return
-        if msg.flag not in (None, "start", "hold", "resume", "abort"):
-            self.control_inbox.reject(str(sample.key_expr), "invalid", f"flag {msg.flag!r}")
-            return
         self._inbox.put(msg)
 
     def _on_task_query(self, query: zenoh.Query) -> None:
@@ -207,6 +204,7 @@ class Supervisor:
             tracking_error=self.core.tracked_error,
             rmse=math.sqrt(sq / n) if n else None,
             reason=self.core.reason,
+            estop=self.core.estop,
         )
 
     def results(self) -> dict[str, Any]:
@@ -313,6 +311,8 @@ class Supervisor:
                     self.core._finish("failure", item)
                 elif isinstance(item, SupervisorControl):
                     self.core.apply_control(item)
+                    if not self.core.done.is_set():
+                        finished_at = None  # re-armed: a new run, which ends on its own
                 elif item is not None:
                     self._clock = item.clock
                     used = self._states_for(item)

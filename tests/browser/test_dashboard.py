@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from swarm.control.modes import Mode
+from swarm.protocol.messages import SupervisorControl, encode
 from swarm.run.processes import free_port
 from tests.browser.conftest import ARTIFACTS, CHROMIUM, open_page
 from tests.support.swarm_run import SwarmRun
@@ -42,7 +43,7 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
     )
     try:
         run.start_world()
-        run.start_supervisor("--wait-start")
+        run.start_supervisor("--wait-start", exit_when_done=False)  # as under a dashboard
         for i in range(4):
             run.start_agent(f"r{i}")
         port = free_port() + 1
@@ -95,7 +96,20 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
         time.sleep(0.5)  # and they stay stopped
         later = [s for _, s in run.states[-20:]]
         assert all(s.vx == 0.0 and s.vy == 0.0 for s in later)
+        # The E-STOP latches: the page says when and who, greys what the supervisor would refuse
+        # and offers only a re-arm; the supervisor refuses a start from elsewhere meanwhile.
+        page.get_by_text("E-STOP LATCHED").wait_for(timeout=10_000)
+        assert page.get_by_text("by dashboard client").first.is_visible()
+        for name in ("Start", "Resume", "Apply trajectory"):
+            assert page.get_by_role("button", name=name, exact=True).is_disabled(), name
+        assert page.get_by_role("button", name="Re-arm").is_enabled()
         (ARTIFACTS / "dashboard-after-estop.png").write_bytes(page.screenshot())
+        run.session.put(
+            run.keys.supervisor_control,
+            encode(SupervisorControl(seq=10**6, flag="start", operator="a script")),
+        )
+        time.sleep(1.0)
+        assert run.tasks[-1].flag == "abort", "a start got through the latch"
 
         # The world server dies: the page says so instead of freezing; it comes back: all clear.
         run.world.send_signal(signal.SIGKILL)
@@ -109,6 +123,20 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
         late.goto(f"http://127.0.0.1:{port}")
         late.get_by_text("robots alive: 4").wait_for(timeout=20_000)
         late.get_by_text("aborted").first.wait_for(timeout=10_000)
+        late.get_by_text("E-STOP LATCHED").wait_for(timeout=10_000)  # the supervisor kept it
+
+        # Re-arm (from the late page): a new task, idle; Start works again and the robots move.
+        late.get_by_role("button", name="Re-arm").click()
+        run.wait_for(lambda: run.tasks[-1].flag == "idle", 10, "the re-armed idle task")
+        page.get_by_text("E-STOP LATCHED").wait_for(state="detached", timeout=10_000)
+        page.get_by_role("button", name="Start", exact=True).click()
+        run.wait_for(lambda: run.tasks[-1].flag == "start", 10, "start after the re-arm")
+        run.wait_for(
+            lambda: any(abs(s.vx) + abs(s.vy) > 0.05 for _, s in run.states[-20:]),
+            15,
+            "robots moving again",
+        )
+        (ARTIFACTS / "dashboard-after-rearm.png").write_bytes(page.screenshot())
     finally:
         run.close()
 

@@ -125,14 +125,16 @@ class SwarmRun:
             f"world-{self.run}", "world", *self.common(), "--supervised", env=self.env.get("world")
         )
 
-    def start_supervisor(self, *extra: str) -> None:
+    def start_supervisor(self, *extra: str, exit_when_done: bool = True) -> None:
+        """The supervisor; `exit_when_done=False` keeps it serving after the task ends, as under
+        a dashboard (an E-STOP can then be re-armed)."""
         self.supervisor = self.procs.start(
             f"supervisor-{self.run}",
             "supervisor",
             *self.common(),
             "--report",
             str(self.report),
-            "--exit-when-done",
+            *(["--exit-when-done"] if exit_when_done else []),
             *extra,
             env=self.env.get("supervisor"),
         )

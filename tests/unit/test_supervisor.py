@@ -212,3 +212,44 @@ def test_overhead_closure_gaps_are_the_robots_own_and_hysteresis_keeps_a_closed_
         OverheadClosure(cage, rr, "chords", 0.0)
     with pytest.raises(ValueError, match="global_closure_hysteresis"):
         OverheadClosure(cage, rr, "gaps", -0.1)
+
+
+def test_the_e_stop_latches_until_an_operator_re_arms_and_the_next_start_is_a_new_run():
+    from swarm.protocol.messages import SupervisorControl
+
+    sup = make(goal=(2.0, 0.0))
+    run(sup, range(0, 40), lambda k: (0.004 * k, 0.0))
+    sup.apply_control(SupervisorControl(seq=1, flag="abort", operator="dashboard client 3"))
+    assert sup.task.flag == "abort" and sup.phase == "aborted" and sup.done.is_set()
+    latch = sup.estop
+    assert latch is not None and latch.operator == "dashboard client 3"
+    assert latch.stamp == pytest.approx(39 * DT) and latch.wall.endswith("UTC")
+    aborted = sup.task.seq
+    for refused in (
+        SupervisorControl(seq=2, flag="start"),
+        SupervisorControl(seq=3, flag="resume"),
+        SupervisorControl(seq=4, trajectory=Trajectory(kind="linear", speed=0.05)),
+    ):
+        sup.apply_control(refused)
+        assert sup.task.seq == aborted and sup.task.flag == "abort"  # nothing but a re-arm
+    assert sup.refused == 3 and sup.results()["refused_while_latched"] == 3
+    assert sup.results()["estop"]["operator"] == "dashboard client 3"
+
+    sup.apply_control(SupervisorControl(seq=5, flag="rearm", operator="dashboard client 4"))
+    assert sup.estop is None and sup.task.seq > aborted
+    assert sup.task.flag == "idle" and sup.phase == "idle" and not sup.done.is_set()
+    assert sup.task.trajectory.origin is None  # a start anchors it where the object then is
+    sup.apply_control(SupervisorControl(seq=6, flag="start"))
+    assert sup.task.flag == "start" and sup.phase == "approach"
+    run(sup, range(40, 80), lambda k: (0.004 * k, 0.0))
+    assert sup.t_start == pytest.approx(40 * DT)  # the new run's clock starts with it
+    assert sup.task.trajectory.origin is not None
+
+
+def test_a_re_arm_without_a_latch_changes_nothing():
+    from swarm.protocol.messages import SupervisorControl
+
+    sup = make()
+    before = sup.task
+    sup.apply_control(SupervisorControl(seq=1, flag="rearm"))
+    assert sup.task == before and sup.estop is None and "estop" not in sup.results()
