@@ -463,6 +463,13 @@ def _from_file(table: Callable[[list[Row]], str]) -> Callable[[Path], str]:
     return make
 
 
+def _sweep(rows: list[Row]) -> str:
+    """One sweep's or grid's table, its axes read from the experiment's name (`sweep-A+B`)."""
+    if not rows:
+        raise ValueError("no rows")
+    return sweep_markdown(rows, rows[0]["experiment"].removeprefix("sweep-"))
+
+
 def _sweeps(folder: Path) -> str:
     from swarm.control.params import ControllerParams
 
@@ -483,6 +490,7 @@ DOC_TABLES: dict[str, Callable[[Path], str]] = {
     "table3": _from_file(table3_markdown),
     "ablation": _from_file(ablation_markdown),
     "faults": _from_file(faults_markdown),
+    "sweep": _from_file(_sweep),  # one sweep's or grid's results file
     "sweeps": _sweeps,  # PATH: a folder holding sweep-*/results.jsonl
     "summary": _summary,  # PATH: a headline's folder of batch folders
 }

@@ -24,7 +24,7 @@ def test_every_results_table_matches_its_results_file(doc):
     )
 
 
-def test_results_md_carries_the_headline_on_a_sealed_block_and_the_ablation_on_tuning():
+def test_results_md_carries_the_headline_on_a_sealed_block_and_the_rest_on_tuning():
     from swarm.experiment.ledger import SEED_BLOCKS
 
     blocks = doc_table_blocks((ROOT / "docs" / "RESULTS.md").read_text())
@@ -36,11 +36,11 @@ def test_results_md_carries_the_headline_on_a_sealed_block_and_the_ablation_on_t
             used = {json.loads(b).get("seeds") for b in batches.read_text().splitlines()}
             purposes = {SEED_BLOCKS[u].purpose for u in used}
             rows = [json.loads(line) for line in batches.with_name("results.jsonl").open()]
-            if kind == "ablation":
-                assert purposes == {"tuning"}, (path, used)
-            else:  # the headline: every table from a sealed evaluation block
+            if "headline-" in path:  # the headline: every table from a sealed evaluation block
                 assert purposes == {"evaluation"}, (path, used)
                 assert all(r["provenance"]["dirty"] is False for r in rows), path
+            else:  # the ablation and every first look: tuning seeds only
+                assert purposes == {"tuning"}, (path, used)
             assert all(r.get("supervisor_pose_source") == "tracker" for r in rows), path
 
 
