@@ -311,8 +311,8 @@ class Supervisor:
                     self.core._finish("failure", item)
                 elif isinstance(item, SupervisorControl):
                     self.core.apply_control(item)
-                    if not self.core.done.is_set():
-                        finished_at = None  # re-armed: a new run, which ends on its own
+                    if not self.core.done.is_set():  # re-armed: a new run, which ends on its own
+                        finished_at, self._final_link = None, None
                 elif item is not None:
                     self._clock = item.clock
                     used = self._states_for(item)
