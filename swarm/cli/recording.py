@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from swarm.cli.options import common_options, role_spec, spec_option
@@ -16,6 +17,7 @@ def _record(args: argparse.Namespace) -> int:
 
     spec, opts = role_spec(args, RecordOptions, scenario=False)
     configure("record", level=spec.log_level)
+    os.nice(opts.nice)  # before the session: Zenoh's threads inherit it
     with bus.role_session(spec.connect, "record") as (session, stop):
         Recorder(session, bus.Keys(spec.run), Path(opts.out)).run(stop)
     return 0
@@ -36,6 +38,9 @@ def add_recording_commands(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("record", help="record a run into a rosbag2 bag (MCAP) as it goes")
     common_options(p, scenario=False)
     p.add_argument("--out", help="the bag's folder (must not exist)")
+    p.add_argument(
+        "--nice", type=int, default=10, help="niceness 0-19: control comes first (default 10)"
+    )
     spec_option(p)
     p.set_defaults(handler=_record)
 

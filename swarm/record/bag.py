@@ -21,8 +21,10 @@ recorder heard it. Messages are written as they come, never held whole.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -63,28 +65,39 @@ def typestore() -> Any:
 
 class Messages:
     """rosbags message objects with every field not given at its zero value, so a Marker is
-    written as one line instead of twenty."""
+    written as one line instead of twenty. Each type's defaults are planned once: the recorder
+    builds thousands of messages a second."""
 
     def __init__(self, store: Any) -> None:
         self.store = store
+        self._plans: dict[str, tuple[Any, list[tuple[str, Callable[[], Any]]]]] = {}
 
     def __call__(self, msgtype: str, **given: Any) -> Any:
-        _, fields = self.store.fielddefs[msgtype]
-        values = {}
-        for name, (kind, detail) in fields:
-            if name in given:
-                values[name] = given[name]
-            elif kind == Nodetype.NAME:
-                values[name] = self(detail)
+        plan = self._plans.get(msgtype) or self._plan(msgtype)
+        cls, fields = plan
+        return cls(**{name: given[name] if name in given else zero() for name, zero in fields})
+
+    def _plan(self, msgtype: str) -> tuple[Any, list[tuple[str, Callable[[], Any]]]]:
+        _, defs = self.store.fielddefs[msgtype]
+        fields: list[tuple[str, Callable[[], Any]]] = []
+        for name, (kind, detail) in defs:
+            if kind == Nodetype.NAME:
+                fields.append((name, functools.partial(self, detail)))
             elif kind == Nodetype.BASE:
-                values[name] = BASE_DEFAULTS.get(detail[0], 0)
+                fields.append((name, functools.partial(_same, BASE_DEFAULTS.get(detail[0], 0))))
             else:  # arrays and sequences
                 inner, size = detail
                 if inner[0] == Nodetype.BASE and inner[1][0] not in BASE_DEFAULTS:
-                    values[name] = np.zeros(size, dtype=_dtype(inner[1][0]))
+                    zeros = functools.partial(np.zeros, size, dtype=_dtype(inner[1][0]))
+                    fields.append((name, zeros))
                 else:
-                    values[name] = [self(inner[1]) for _ in range(size)]
-        return self.store.types[msgtype](**values)
+                    fields.append((name, functools.partial(self._many, inner[1], size)))
+        plan = (self.store.types[msgtype], fields)
+        self._plans[msgtype] = plan
+        return plan
+
+    def _many(self, msgtype: str, size: int) -> list[Any]:
+        return [self(msgtype) for _ in range(size)]
 
     def stamp(self, t: float) -> Any:
         sec = math.floor(t)
@@ -107,6 +120,22 @@ class Messages:
 
     def colour(self, rgba: tuple[float, float, float, float]) -> Any:
         return self("std_msgs/msg/ColorRGBA", r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+
+
+def _same(value: Any) -> Any:
+    return value
+
+
+def bus_sample_cdr(key: str, payload: bytes) -> bytes:
+    """A BusSample (`BUS_SAMPLE_DEF`) as little-endian CDR, written by hand: every sample of a
+    run goes through here, and the generic serializer costs several times as much."""
+    name = key.encode() + b"\0"
+    head = _CDR_LE + len(name).to_bytes(4, "little") + name
+    pad = -(len(head) - len(_CDR_LE)) % 4  # the sequence's length is 4-aligned
+    return head + b"\0" * pad + len(payload).to_bytes(4, "little") + payload
+
+
+_CDR_LE = b"\x00\x01\x00\x00"  # the encapsulation header: CDR, little-endian
 
 
 def _dtype(base: str) -> Any:
@@ -155,11 +184,14 @@ class BagWriter:
     # --- writing -------------------------------------------------------------------------------
 
     def _write(self, topic: str, msgtype: str, wall_ns: int, message: Any) -> None:
+        self._write_cdr(topic, msgtype, wall_ns, bytes(self.store.serialize_cdr(message, msgtype)))
+
+    def _write_cdr(self, topic: str, msgtype: str, wall_ns: int, data: bytes) -> None:
         conn = self._connections.get(topic)
         if conn is None:
             conn = self.writer.add_connection(topic, msgtype, typestore=self.store)
             self._connections[topic] = conn
-        self.writer.write(conn, wall_ns, bytes(self.store.serialize_cdr(message, msgtype)))
+        self.writer.write(conn, wall_ns, data)
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def record(self, key: str, wall_ns: int, payload: bytes) -> None:
@@ -167,12 +199,7 @@ class BagWriter:
         that does not decode is kept raw only (the bus's own checks reject it elsewhere)."""
         if not key.startswith(self.root) or key.startswith(f"{self.root}replay/"):
             return  # another run's, or a replay's own traffic
-        self._write(
-            RAW_TOPIC,
-            BUS_SAMPLE,
-            wall_ns,
-            self.msg(BUS_SAMPLE, key=key, payload=np.frombuffer(payload, dtype=np.uint8)),
-        )
+        self._write_cdr(RAW_TOPIC, BUS_SAMPLE, wall_ns, bus_sample_cdr(key, payload))
         rest = key[len(self.root) :]  # as in swarm/protocol/bus.py's Keys
         parts = rest.split("/")
         kind = parts[2] if parts[0] == "robot" and len(parts) >= 3 else rest

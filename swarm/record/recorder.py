@@ -2,8 +2,9 @@
 
 It subscribes to every key of the run (`swarm/<run>/**`), hands each sample from Zenoh's thread to
 its own writer thread through a queue (no file I/O in a callback), and finishes the bag when it
-stops, so `ros2 bag info` and Foxglove open it. A recorder that cannot keep up drops the oldest
-nothing: the queue is unbounded, and the count of samples it wrote is logged at the end.
+stops, so `ros2 bag info` and Foxglove open it. A recorder that cannot keep up drops nothing:
+the queue is unbounded, and it runs niced (`RecordOptions.nice`) so that the control's processes
+come first; it logs the count of samples it wrote and the longest its queue grew.
 """
 
 from __future__ import annotations
@@ -60,6 +61,7 @@ class Recorder:
         log.info("recording run %s into %s", self.keys.run, self.path)
         info_asked = 0.0  # the world's description is served, not sent: ask for it
         have_info = False
+        backlog = 0  # the most samples waiting at once: how far a niced recorder fell behind
         try:
             while not stop.is_set() or not self._samples.empty():
                 if not have_info and time.monotonic() - info_asked > 1.0:
@@ -71,6 +73,7 @@ class Recorder:
                     continue
                 if item is not None:
                     writer.record(*item)
+                    backlog = max(backlog, self._samples.qsize())
         finally:
             bus.undeclare_all(sub)
             while not self._samples.empty():
@@ -78,4 +81,6 @@ class Recorder:
                 if item is not None:
                     writer.record(*item)
             writer.close()
-            log.info("bag %s closed: %s", self.path, summary(writer))
+            log.info(
+                "bag %s closed (at most %d samples waited): %s", self.path, backlog, summary(writer)
+            )

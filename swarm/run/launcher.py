@@ -38,6 +38,8 @@ from swarm.scenario.faults import FaultSchedule
 from swarm.supervisor.report import summary
 
 log = logging.getLogger("swarm.launcher")
+# How long a stopping recorder may take to write what it queued while the run had the CPU.
+RECORDER_GRACE_S = 60.0
 
 
 class StatusBoard:
@@ -356,7 +358,8 @@ class Launch:
         group.stop(["supervisor"], grace=10.0)
         group.stop([n for n in group.procs if n.startswith(("agent", "dashboard"))])
         group.stop(["world", "tracker"])
-        group.stop(["record"], grace=10.0)  # it finishes the bag on SIGTERM
+        # It finishes the bag on SIGTERM, after the queue it may have let grow (niced).
+        group.stop(["record"], grace=RECORDER_GRACE_S)
         if session is not None:
             bus.close_quietly(session)
         group.stop(["router"])

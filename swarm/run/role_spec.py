@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Literal, TypeVar, cast
+from typing import Annotated, Literal, TypeVar, cast
 
 import msgspec
 
@@ -69,6 +69,9 @@ class DashboardOptions(OptionsBase, frozen=True, tag="dashboard"):
 
 class RecordOptions(OptionsBase, frozen=True, tag="record"):
     out: str  # the bag's folder (must not exist)
+    # The recorder's niceness (0 to 19): control comes first, and a recorder behind only grows
+    # its queue, which it drains when the run stops.
+    nice: Annotated[int, msgspec.Meta(ge=0, le=19)] = 10
 
 
 RoleOptions = (

@@ -4,11 +4,12 @@ does with samples that are not the run's or do not decode."""
 import json
 from pathlib import Path
 
+import numpy as np
 from rosbags.rosbag2 import Reader
 from ruamel.yaml import YAML
 
 from swarm.protocol.messages import RobotState, encode
-from swarm.record.bag import RAW_TOPIC, BagWriter, typestore
+from swarm.record.bag import BUS_SAMPLE, RAW_TOPIC, BagWriter, bus_sample_cdr, typestore
 from swarm.record.replay import samples
 from swarm.run.inprocess import run_inprocess
 from swarm.scenario.config import Scenario
@@ -86,3 +87,12 @@ def test_a_recorder_keeps_other_runs_out_and_bad_payloads_raw_only(tmp_path):
     ]
     assert rows[1][2] == encode(state)
     assert set(writer.counts) == {RAW_TOPIC}  # the bad truth made no /tf
+
+
+def test_the_hand_written_raw_sample_is_the_cdr_rosbags_writes():
+    store = typestore()
+    for key, payload in [("k", b""), ("swarm/run/robot/r000/state", b"\x01\x02\x03"), ("ab", b"x")]:
+        message = store.types[BUS_SAMPLE](key=key, payload=np.frombuffer(payload, dtype=np.uint8))
+        assert bus_sample_cdr(key, payload) == bytes(store.serialize_cdr(message, BUS_SAMPLE))
+        back = store.deserialize_cdr(bus_sample_cdr(key, payload), BUS_SAMPLE)
+        assert back.key == key and bytes(back.payload) == payload
