@@ -144,7 +144,7 @@ def writer_cost(sc: Scenario, seconds: float = 6.0) -> dict[str, dict[str, float
         scans=sc.laser,
         tap=lambda key, t, payload: samples.append((key, round(t * 1e9) + 1, payload)),
     )
-    cost: collections.Counter[str] = collections.Counter()
+    cost: dict[str, float] = collections.defaultdict(float)
     count: collections.Counter[str] = collections.Counter()
     with tempfile.TemporaryDirectory() as folder:
         writer = BagWriter(Path(folder) / "bag", "run")
