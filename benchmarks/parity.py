@@ -48,7 +48,17 @@ COLUMNS = ("success", "t_success", "overlaps", "mode_regressions", "escapes", "w
 
 
 def scenario(args: argparse.Namespace) -> Scenario:
-    link = LINKS.get(args.link, args.link)
+    fields: dict[str, Any] = {"controller": {}}
+    for item in args.set:  # NAME=VALUE: a scenario key, or else a controller parameter
+        name, _, text = item.partition("=")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        if name in Scenario.__struct_fields__:
+            fields[name] = value
+        else:
+            fields["controller"][name] = value
     return Scenario(
         object=args.object,
         robots=args.robots,
@@ -56,7 +66,8 @@ def scenario(args: argparse.Namespace) -> Scenario:
         trajectory=args.trajectory,
         duration=args.duration,
         laser=args.laser,
-        link=link,
+        link=LINKS.get(args.link, args.link),
+        **fields,
     )
 
 
@@ -180,6 +191,10 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=300.0)
     parser.add_argument("--link", default="off", help=f"a preset or one of {', '.join(LINKS)}")
     parser.add_argument("--laser", action="store_true", help="simulate the laser (off: faster)")
+    parser.add_argument(
+        "--set", action="append", default=[], help="NAME=VALUE: a scenario key or parameter"
+    )
+    parser.add_argument("--no-lockstep", action="store_true", help="the realtime runs only")
     parser.add_argument("--json", default=str(ROOT / "benchmarks/parity-last.json"))
     args = parser.parse_args()
     sc = scenario(args)
@@ -190,10 +205,12 @@ def main() -> None:
         "runs": {},
     }
     runs = out["runs"]
-    runs["lockstep (in process)"] = lockstep(sc)
+    if not args.no_lockstep:
+        runs["lockstep (in process)"] = lockstep(sc)
     runs["realtime, recording on"] = realtime(sc, record=True)
     runs["realtime, --no-record"] = realtime(sc, record=False)
-    print(f"## {args.robots} robots, {args.object}, seed {args.seed}, link {args.link}\n")
+    sets = "".join(f", {item}" for item in args.set)
+    print(f"## {args.robots} robots, {args.object}, seed {args.seed}, link {args.link}{sets}\n")
     print("| run | " + " | ".join(COLUMNS) + " |")
     print("|---|" + "---:|" * len(COLUMNS))
     for name, r in runs.items():

@@ -35,7 +35,7 @@ from swarm.protocol.scarab_ros2 import ScarabConfig
 from swarm.sim.floor import sensor_frames, world_info
 from swarm.sim.latency import LatencyMeter
 from swarm.sim.lockstep import TickBarrier
-from swarm.sim.physics import WATCHDOG_S, World
+from swarm.sim.physics import World
 from swarm.sim.roster import Change, Join, Place, Remove, Restarted, Roster
 from swarm.sim.tick import LockstepFloor
 
@@ -329,7 +329,7 @@ class WorldServer:
                 self.face.close()
 
     def _run_realtime(self, stop: threading.Event) -> None:
-        dt = self.world.config.dt
+        dt, watchdog = self.world.config.dt, self.world.config.robot.watchdog_s
         next_tick = time.monotonic()
         while not stop.is_set():
             self._process_events()
@@ -337,7 +337,7 @@ class WorldServer:
             with self._cond:
                 for robot in self.world.robots:
                     latest = self.latest.get(robot)
-                    if latest is None or now - latest.received > WATCHDOG_S:
+                    if latest is None or now - latest.received > watchdog:
                         self.world.set_command(robot, 0.0, 0.0)  # motor watchdog
                     else:
                         self.world.set_command(robot, latest.cmd.v, latest.cmd.w)

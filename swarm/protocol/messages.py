@@ -41,6 +41,9 @@ class Pose2D(Message, frozen=True):
 # --- HAL: robot <-> world ----------------------------------------------------------------------
 
 
+MOTOR_WATCHDOG_S = 0.5  # the SCARAB's motors stop when no command has reached them for this long
+
+
 @dataclass(frozen=True)
 class MotorLimits:
     """A robot's motor limits: what a HAL saturates every command into."""

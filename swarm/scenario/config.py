@@ -21,7 +21,7 @@ import msgspec
 from swarm.control.cage import Cage
 from swarm.control.params import ControllerParams
 from swarm.protocol.link import LinkConfig, parse_link
-from swarm.protocol.messages import TrajectoryKind
+from swarm.protocol.messages import MOTOR_WATCHDOG_S, TrajectoryKind
 from swarm.scenario.faults import Fault, parse_faults
 from swarm.scenario.shapes import NAMED, ObjectShape, polygon
 
@@ -81,6 +81,10 @@ class Scenario(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=
     tracker_sigma_theta_deg: float = 5.0
     laser_beams: int = 61
     laser: bool = True  # off: no scans at all (the caging uses positions only; large teams)
+    # The simulated motors' watchdog (s): they stop when no command has reached them for this
+    # long. The SCARAB's is half a second; shorter stops a robot whose computer falls behind
+    # (a busy machine, a late frame) before it drives on into a neighbour.
+    motor_watchdog_s: float = MOTOR_WATCHDOG_S
     global_closure: bool = False
     # The overhead closure's test (swarm/supervisor/corrections.py): "gaps" (the robots' own
     # surface gaps, the default) or "object" (chords of the caging circle about the object,
@@ -117,6 +121,11 @@ class Scenario(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown_fields=
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"scenario: {name} must be > 0, got {value}")
+        if not (math.isfinite(self.motor_watchdog_s) and self.dt < self.motor_watchdog_s <= 10):
+            raise ValueError(
+                "scenario: motor_watchdog_s must be more than one control period (dt = "
+                f"{self.dt} s) and at most 10 s, got {self.motor_watchdog_s}"
+            )
         if self.global_closure_rule not in CLOSURE_RULES:
             raise ValueError(
                 "scenario: global_closure_rule must be object or gaps, "

@@ -10,7 +10,7 @@ from swarm.protocol.messages import Pose2D, SensorFrame, WorldInfo
 from swarm.scenario.config import EXPECT_RADIUS, START_GAP, Scenario
 from swarm.scenario.shapes import ObjectShape
 from swarm.scenario.streams import Streams
-from swarm.sim.physics import World, WorldConfig
+from swarm.sim.physics import RobotSpec, World, WorldConfig
 from swarm.sim.sensors import SensorSpec
 
 
@@ -76,6 +76,7 @@ def build_world(sc: Scenario, arena: float | None = None) -> tuple[World, list[P
         dt=sc.dt,
         seed=sc.seed,
         arena=arena,
+        robot=RobotSpec(watchdog_s=sc.motor_watchdog_s),
         sensors=SensorSpec(
             tracker_sigma_xy=sc.tracker_sigma_xy,
             tracker_sigma_theta=math.radians(sc.tracker_sigma_theta_deg),

@@ -19,6 +19,7 @@ import pymunk
 from pymunk.autogeometry import convex_decomposition
 
 from swarm.protocol.messages import (
+    MOTOR_WATCHDOG_S,
     LaserScan,
     Odometry,
     Pose2D,
@@ -33,7 +34,6 @@ from swarm.scenario.streams import Streams
 from swarm.sim.sensors import SensorSpec, laser_scan, tracked, wrap
 
 G = 9.81
-WATCHDOG_S = 0.5  # a robot's motors stop when no command has reached them for this long
 
 ROBOT_CATEGORY = 0b01
 OBJECT_CATEGORY = 0b10
@@ -54,6 +54,7 @@ class RobotSpec:
     battery_wh: float = 40.0  # ≈ two hours of experiments
     idle_power_w: float = 15.0
     drive_power_w: float = 20.0  # extra at full speed
+    watchdog_s: float = MOTOR_WATCHDOG_S  # the motors stop when no command reached them this long
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ then the robots' answers, then `step` (their commands to the motors, the world s
 With a link model (swarm/protocol/link.py) frames and commands go through it in simulated time:
 a frame the model delays reaches its robot at the first tick at or after its arrival (the robot
 steps on the newest that has reached it, and not at all in a tick where none did), a command
-reaches the motors likewise, and motors that no command has reached for `WATCHDOG_S` stop, as a
+reaches the motors likewise, and motors that no command has reached for their watchdog's time
+(`RobotSpec.watchdog_s`) stop, as a
 real robot's watchdog stops them. The robots' own states and the tasks go through the model at
 the receiving robot's end (`AgentCore`'s shell, or the in-process runner for all of them).
 """
@@ -20,7 +21,7 @@ import msgspec
 from swarm.protocol.link import SimLink
 from swarm.protocol.messages import SensorFrame, encode
 from swarm.sim.floor import sensor_frames
-from swarm.sim.physics import WATCHDOG_S, World
+from swarm.sim.physics import World
 
 
 class LockstepFloor:
@@ -87,7 +88,7 @@ class LockstepFloor:
                 self._to_motors(key, v, wz)
         if self.link is not None:  # the motors' watchdog, as the world server's in real time
             for key in w.robots:
-                if w.time - self._commanded.get(key, w.time) > WATCHDOG_S:
+                if w.time - self._commanded.get(key, w.time) > w.config.robot.watchdog_s:
                     w.set_command(key, 0.0, 0.0)
         w.step()
 

@@ -116,3 +116,30 @@ def test_the_meter_counts_after_its_warmup_and_with_enough_robots():
     assert report["frames"] == 2 and report["commands"] == 2 and report["delivery"] == 1.0
     assert report["p50_ms"] == pytest.approx(5.0)
     assert LatencyMeter().report()["p50_ms"] is None
+
+
+@pytest.mark.parametrize("watchdog, moving_ticks", [(0.5, 10), (0.15, 3)])
+def test_motors_no_command_reaches_stop_after_the_scenarios_watchdog(watchdog, moving_ticks):
+    """Lockstep through a link: one command, then none; the motors keep it for the scenario's
+    `motor_watchdog_s` and then stop, as the world server's do in real time."""
+    from swarm.protocol.link import Links, SimLink
+    from swarm.scenario.streams import Streams
+    from swarm.sim.tick import LockstepFloor
+
+    sc = Scenario(object="torus", robots=1, seed=1, motor_watchdog_s=watchdog)
+    world, spawn = build_world(sc)
+    world.add_robot("r000", spawn[0])
+    floor = LockstepFloor(world, SimLink(Links(sc.link_config(), Streams(1).rng, 0.15)))
+    floor.step({"r000": (0.2, 0.0)})
+    commanded = []
+    for _ in range(20):
+        floor.step({})
+        commanded.append(world.robots["r000"].v_cmd)
+    assert commanded[: moving_ticks - 1] == [0.2] * (moving_ticks - 1)
+    assert commanded[moving_ticks:] == [0.0] * (20 - moving_ticks)
+
+
+@pytest.mark.parametrize("watchdog", [0.05, 0.0, math.nan, 11.0])
+def test_a_watchdog_within_a_period_or_beyond_ten_seconds_is_refused(watchdog):
+    with pytest.raises(ValueError, match="motor_watchdog_s must be more than one control period"):
+        Scenario(motor_watchdog_s=watchdog)
