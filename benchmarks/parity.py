@@ -127,8 +127,8 @@ def realtime(sc: Scenario, record: bool) -> dict[str, Any]:
             while up.poll() is None:
                 for pid, role in _descendants(up.pid).items():
                     seconds = _cpu_seconds(pid)
-                    if seconds is not None:
-                        cpu[pid] = (role, seconds)
+                    if seconds is not None:  # an exited process's cmdline is empty: keep its role
+                        cpu[pid] = (cpu[pid][0] if role == "?" and pid in cpu else role, seconds)
                 time.sleep(0.5)
         finally:
             group.stop()
