@@ -29,7 +29,8 @@ from swarm.scenario.config import Scenario
 
 def run_trial(trial: Trial, traces: Path | None = None, bags: Path | None = None) -> dict[str, Any]:
     """Run one trial in this process; its run report plus the trial's id and labels. With
-    `bags`, the trial is recorded as a bag in BAGS/<trial id> (docs/RECORDING.md)."""
+    `bags`, the trial is recorded as a bag in BAGS/<trial id> (docs/RECORDING.md); a realtime
+    trial then records as `swarm up` does, into its own run folder."""
     from swarm.run.inprocess import run_inprocess
     from swarm.supervisor.report import run_report, write_trace
 
@@ -38,7 +39,7 @@ def run_trial(trial: Trial, traces: Path | None = None, bags: Path | None = None
         from swarm.experiment.realtime_trial import run_trial_realtime
 
         folder = (traces or Path(".")).parent
-        report = run_trial_realtime(trial.scenario, trial.id, folder)
+        report = run_trial_realtime(trial.scenario, trial.id, folder, record=bags is not None)
         return {"id": trial.id, "experiment": trial.experiment, "labels": trial.labels, **report}
     if bags is None:
         results, trace = run_inprocess(sc, trace=trial.trace, scans=False)

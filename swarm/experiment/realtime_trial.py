@@ -19,10 +19,13 @@ from swarm.run.processes import free_port
 WALL_MARGIN_S = 180.0
 
 
-def run_trial_realtime(scenario: dict[str, Any], trial_id: str, folder: Path) -> dict[str, Any]:
-    """`swarm up` on `scenario` (realtime, no dashboard, no bag) in FOLDER/realtime/<trial id>;
-    the run report it wrote, with `runner` "realtime". A run that leaves no report is an error
-    naming its log."""
+def run_trial_realtime(
+    scenario: dict[str, Any], trial_id: str, folder: Path, record: bool = False
+) -> dict[str, Any]:
+    """`swarm up` on `scenario` (realtime, no dashboard) in FOLDER/realtime/<trial id>; the run
+    report it wrote, with `runner` "realtime". `record`: its recorder on, as by default for
+    users (the bag in the trial's run folder). A run that leaves no report is an error naming
+    its log."""
     where = folder / "realtime" / trial_id
     where.mkdir(parents=True, exist_ok=True)
     spec = where / "scenario.json"
@@ -30,7 +33,8 @@ def run_trial_realtime(scenario: dict[str, Any], trial_id: str, folder: Path) ->
     port = free_port()
     run = f"trial{port}"
     argv = [sys.executable, "-m", "swarm", "up", "--scenario", str(spec), "--run", run]
-    argv += ["--clock", "realtime", "--no-dashboard", "--no-record", "--port", str(port)]
+    argv += ["--clock", "realtime", "--no-dashboard", "--port", str(port)]
+    argv += [] if record else ["--no-record"]
     argv += ["--runs-dir", str(where)]
     log = where / "swarm-up.log"
     with log.open("wb") as out:
@@ -46,4 +50,5 @@ def run_trial_realtime(scenario: dict[str, Any], trial_id: str, folder: Path) ->
         raise RuntimeError(f"swarm up left no report for {trial_id} (its log: {log})")
     results: dict[str, Any] = json.loads(report.read_text())
     results["runner"] = "realtime"
+    results["recorded"] = record
     return results
