@@ -21,7 +21,7 @@ import msgspec
 import numpy as np
 import zenoh
 
-from swarm.agent_core import AgentCore
+from swarm.agent_core import AgentCore, LoopLatency
 from swarm.control.params import ControllerParams
 from swarm.hal.base import RobotHAL
 from swarm.protocol import bus
@@ -130,6 +130,7 @@ class Agent:
         )
         self._steps = 0
         self.cost = StepCost()
+        self.latency = LoopLatency()  # realtime: how late its commands take effect
         self._entities = [
             session.declare_subscriber(keys.task, self._on_task),
             session.liveliness().declare_subscriber(keys.all_alive, self._on_alive),
@@ -300,7 +301,11 @@ class Agent:
                 if lockstep:
                     self._await_lockstep_inputs(frame)
                 task, cage = self.core.task_for(frame.task_seq if lockstep else 0)
-                state, command = self.core.step(frame, task, cage)
+                latency = 0.0
+                if not lockstep and self.hal.received_at is not None:
+                    self.latency.frame(frame.stamp, self.hal.received_at)
+                    latency = self.latency.estimate()
+                state, command = self.core.step(frame, task, cage, latency)
         dropped = self.rejected()
         if dropped:  # the report counts every process's drops (the supervisor adds them up)
             state = msgspec.structs.replace(state, rejected=dropped)
@@ -314,6 +319,8 @@ class Agent:
             pub = self._publisher(lockstep)
             pub.put(encode(state), source_info=bus.named(pub, state.seq))
         self._through("command", self.key, "world", lambda: self._command(command))
+        if not lockstep:
+            self.latency.command(frame.stamp, time.monotonic())
         self.cost.add(t1 - t0, time.thread_time() - t1)
 
     def _command(self, command: tuple[float, float] | None) -> None:

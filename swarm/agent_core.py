@@ -7,9 +7,11 @@ broadcast task) → decide (mode rules, quorum, closure, eq 14) → act (v, ω) 
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -34,6 +36,29 @@ class _Heard:
     state: RobotState
     received: float
     previous: RobotState | None = None  # lockstep may need the state one tick older
+
+
+class LoopLatency:
+    """How much later than a period a realtime robot's command takes effect, from its own clock:
+    each frame's stamp (world time) against when it arrived and when its command left. The
+    arrival offset's minimum over the last `window` frames stands for the best transit, so a
+    command's lateness is (sent − stamp) − that minimum; the estimate is the largest of the
+    last `recent` commands' (a robot falls behind in bursts)."""
+
+    def __init__(self, window: int = 200, recent: int = 10) -> None:
+        self._offsets: collections.deque[float] = collections.deque(maxlen=window)
+        self._late: collections.deque[float] = collections.deque(maxlen=recent)
+
+    def frame(self, stamp: float, received: float) -> None:
+        self._offsets.append(received - stamp)
+
+    def command(self, stamp: float, sent: float) -> None:
+        if self._offsets:
+            self._late.append(max(0.0, sent - stamp - min(self._offsets)))
+
+    def estimate(self) -> float:
+        """The latency (s) to allow for now; 0 before any command."""
+        return max(self._late, default=0.0)
 
 
 class AgentCore:
@@ -153,9 +178,11 @@ class AgentCore:
     # --- Fig. 3 ------------------------------------------------------------------------------
 
     def step(
-        self, frame: SensorFrame, task: Task | None, cage: Cage | None
+        self, frame: SensorFrame, task: Task | None, cage: Cage | None, latency: float = 0.0
     ) -> tuple[RobotState, tuple[float, float] | None]:
-        """One control period: this robot's state to publish and (v, ω), or None to stop."""
+        """One control period: this robot's state to publish and (v, ω), or None to stop.
+        `latency`: how much later than a period its command takes effect (s; realtime, as its
+        shell measures it), for `contact_guard_reach`."""
         p = self.params
         theta = frame.pose.theta
         q = np.array(
@@ -185,11 +212,19 @@ class AgentCore:
                 global_closure=task.global_closure,
                 holding=self.own_reference.holding,
                 obstacles=self.obstacles(frame),
+                velocity=self._velocity(frame) if p.contact_guard_reach else None,
+                latency=latency,
             )
         except ValueError as exc:
             log.error("controller rejected its input (%s); motors stopped this period", exc)
             return self._state(frame, q, theta, None), None
         return self._state(frame, q, theta, decision), (decision.v, decision.w)
+
+    def _velocity(self, frame: SensorFrame) -> np.ndarray:
+        """This robot's velocity of P from its odometry's rates (eq 2 forward)."""
+        theta, odom, offset = frame.pose.theta, frame.odom, self.params.offset
+        c, s = math.cos(theta), math.sin(theta)
+        return np.array([odom.v * c - odom.w * offset * s, odom.v * s + odom.w * offset * c])
 
     def neighbours(self, frame: SensorFrame, q: np.ndarray) -> NeighbourStates:
         """Fresh neighbours' last states, in range, sorted by position (order-independent sums);
@@ -200,7 +235,7 @@ class AgentCore:
         )
         oldest = frame.stamp - max_age - 1e-9
         qx, qy = q.tolist()
-        rows = []
+        rows: list[tuple[Any, ...]] = []
         for robot, heard in list(self.heard.items()):
             s = heard.state
             if frame.lockstep and s.tick >= frame.tick:
@@ -213,12 +248,16 @@ class AgentCore:
                     del self.heard[robot]
                 continue
             x, y = s.x, s.y
-            if p.neighbour_extrapolate and frame.stamp > s.stamp:
-                age = frame.stamp - s.stamp
+            age = frame.stamp - s.stamp
+            if p.neighbour_extrapolate and age > 0:
                 x, y = x + s.vx * age, y + s.vy * age
             if math.hypot(x - qx, y - qy) > p.sensing_radius:
                 continue
-            rows.append((robot, x, y, s.mode, s.quorum))
+            if p.contact_guard_reach:  # a state of the last period is not late
+                late = age - frame.dt if age > 1.5 * frame.dt else 0.0
+                rows.append((robot, x, y, s.mode, s.quorum, s.vx, s.vy, late))
+            else:
+                rows.append((robot, x, y, s.mode, s.quorum))
         rows.sort(key=lambda r: (r[1], r[2], r[0]))
         return NeighbourStates.from_rows(rows)
 

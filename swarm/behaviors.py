@@ -7,12 +7,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from swarm.control.cage import Cage
-from swarm.control.fields import control_velocity, saturate, unicycle_command
+from swarm.control.fields import control_velocity, guard_reach, saturate, unicycle_command
 from swarm.control.modes import Mode, ModeState, desired_mode, distance_to_cage, mode_transition
 from swarm.control.params import ControllerParams, finite_point
 from swarm.control.quorum import (
@@ -34,22 +35,28 @@ class NeighbourStates:
     modes: NDArray[np.int64]  # (m,) Mode values
     quorum: NDArray[np.int64]  # (m,) published quorum values
     ids: tuple[str, ...] = ()  # opaque; only used to remember quorum neighbours (hysteresis)
+    velocities: Array | None = None  # (m, 2) their published velocities of P, when known
+    late: Array | None = None  # (m,) how much older than a control period each state is (s)
 
     @classmethod
     def empty(cls) -> NeighbourStates:
         return cls(np.zeros((0, 2)), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
 
     @classmethod
-    def from_rows(cls, rows: Sequence[tuple[str, float, float, int, int]]) -> NeighbourStates:
-        """From (id, x, y, mode, quorum) rows."""
+    def from_rows(cls, rows: Sequence[tuple[Any, ...]]) -> NeighbourStates:
+        """From (id, x, y, mode, quorum) rows, or (id, x, y, mode, quorum, vx, vy, late)."""
         if not rows:
             return cls.empty()
-        ids, xs, ys, modes, quorum = zip(*rows, strict=True)
+        columns = list(zip(*rows, strict=True))
+        ids, xs, ys, modes, quorum = columns[:5]
+        motion = columns[5:]
         return cls(
             np.array((xs, ys), dtype=float).T.copy(),
             np.array(modes, dtype=np.int64),
             np.array(quorum, dtype=np.int64),
             ids,
+            np.array(motion[:2], dtype=float).T.copy() if motion else None,
+            np.array(motion[2], dtype=float) if motion else None,
         )
 
     def __len__(self) -> int:
@@ -126,6 +133,8 @@ class CagingController:
         global_closure: bool | None = None,
         holding: bool = False,
         obstacles: Array | None = None,
+        velocity: Array | None = None,
+        latency: float = 0.0,
     ) -> Decision:
         """One control period.
 
@@ -143,6 +152,10 @@ class CagingController:
             holding: the reference rests at the goal (`gain_orbit_hold`).
             obstacles: points the contact guard keeps clear of besides the neighbours
                 (`departed_obstacle_s`).
+            velocity: this robot's own velocity of P (from its odometry), for
+                `contact_guard_reach`.
+            latency: how much later than a control period its command takes effect (s), for
+                `contact_guard_reach` (0 in lockstep).
 
         Returns:
             The command (v, ω) and what the robot publishes about itself.
@@ -157,7 +170,15 @@ class CagingController:
         # Sense: the control law's neighbours are those within sensing range.
         rel = neighbours.positions - q
         dist2 = np.add.reduce(rel * rel, axis=1)
-        nbr_q = neighbours.positions[dist2 <= p.sensing_radius**2]
+        sensed = dist2 <= p.sensing_radius**2
+        nbr_q = neighbours.positions[sensed]
+        reach = None
+        if p.contact_guard_reach and velocity is not None and neighbours.velocities is not None:
+            assert neighbours.late is not None
+            late = latency + neighbours.late[sensed]
+            reach = guard_reach(
+                q, velocity, nbr_q, neighbours.velocities[sensed], late, p.accel_max
+            )
 
         # Quorum and closure (eqs 17-22) about the centre of the mode the robot is in.
         centre = _cage_centre(mode, object_centre, reference)
@@ -187,6 +208,7 @@ class CagingController:
             holding,
             self._spacing(q, centre, cage, new_mode, neighbours, dist2, adjacency.at),
             obstacles,
+            reach,
         )
         v, w = unicycle_command(u, theta, p.offset, p.v_max, p.w_max)
         return Decision(
@@ -238,6 +260,7 @@ class CagingController:
         holding: bool,
         spacing: Array | None,
         obstacles: Array | None,
+        reach: Array | None = None,
     ) -> tuple[Array, bool]:
         """The velocity of P in `mode` (eq 14 with the mode's gains, the feed-forward ċ in
         TRANSPORT only), and whether the robot is beyond the workspace disc."""
@@ -258,6 +281,7 @@ class CagingController:
             p.orbit_gain(mode, holding),
             spacing,
             obstacles,
+            reach,
         )
         return u, False
 

@@ -198,10 +198,12 @@ def control_velocity(
     orbit_gain: float | None = None,
     spacing: Array | None = None,
     obstacles: Array | None = None,
+    reach: Array | None = None,
 ) -> Array:
     """Eq 14: u_i = −K_N ∇φ_i f(N_i) − K_T ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on, + the
     even-spacing velocity when given); the contact guard acts on the sum, keeping clear of the
-    neighbours and of `obstacles` (points P of robots no longer heard, `departed_obstacle_s`)."""
+    neighbours and of `obstacles` (points P of robots no longer heard, `departed_obstacle_s`),
+    reaching `reach` (m, per neighbour; `guard_reach`) farther towards each neighbour."""
     q_i = finite_point(q_i, "q_i")
     c = finite_point(c, "c")
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
@@ -224,8 +226,10 @@ def control_velocity(
     if spacing is not None:
         u = u + spacing
     if params.contact_guard:
-        distance = 2 * params.element_radius + params.contact_guard_distance
+        distance: float | Array = 2 * params.element_radius + params.contact_guard_distance
         near = q_nbrs if obstacles is None or not len(obstacles) else np.vstack((q_nbrs, obstacles))
+        if reach is not None:
+            distance = distance + np.concatenate((reach, np.zeros(len(near) - m)))
         u = contact_guard(u, q_i, near, distance, params.contact_guard_rule)
     return u
 
@@ -245,10 +249,27 @@ def _within_workspace(points: Array, c: Array, params: ControllerParams) -> Arra
     return pulled
 
 
-def contact_guard(
-    u: Array, q_i: Array, q_nbrs: Array, distance: float, rule: str = "stop"
+def guard_reach(
+    q_i: Array, v_i: Array, q_nbrs: Array, v_nbrs: Array, late: Array, accel_max: float
 ) -> Array:
-    """Keep u from closing the distance to any neighbour nearer than `distance`.
+    """How much farther the contact guard reaches towards each neighbour
+    (`contact_guard_reach`): with s the speed at which the two close, the distance the robot
+    travels while its information is `late` (s, per neighbour) and its braking distance,
+    s late + s² / (2 accel_max). Dot products written out (never BLAS)."""
+    rel = np.asarray(q_nbrs, dtype=float).reshape(-1, 2) - q_i
+    dist = np.sqrt(np.add.reduce(rel * rel, axis=1))
+    dv = np.asarray(v_i, dtype=float) - np.asarray(v_nbrs, dtype=float).reshape(-1, 2)
+    along = (dv[:, 0] * rel[:, 0] + dv[:, 1] * rel[:, 1]) / np.maximum(dist, 1e-9)
+    closing: Array = np.maximum(along, 0.0)
+    reach: Array = closing * np.asarray(late, dtype=float) + closing * closing / (2 * accel_max)
+    return reach
+
+
+def contact_guard(
+    u: Array, q_i: Array, q_nbrs: Array, distance: float | Array, rule: str = "stop"
+) -> Array:
+    """Keep u from closing the distance to any neighbour nearer than `distance` (one for all,
+    or one per neighbour).
 
     "stop" zeroes u (it never invents motion the fields did not ask for, e.g. into the cage).
     "project" returns the u' nearest to u with u'·e_j ≤ 0 for every such neighbour's direction

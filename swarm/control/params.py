@@ -140,6 +140,12 @@ class ControllerParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown
     contact_guard: bool = True
     contact_guard_distance: float = 0.02
     contact_guard_rule: Literal["stop", "project"] = "project"
+    # Robustness measure (named, off by default): the guard reaches farther ahead the faster the
+    # robot closes on a neighbour: by its braking distance s²/(2 accel_max) and by what it
+    # travels while its information is late (the neighbour's state older than a period, its own
+    # frame-to-command latency), s × age. Lockstep on a clean link has no late information.
+    contact_guard_reach: bool = False
+    accel_max: float = 1.0  # m/s², the braking the guard counts on (the SCARAB's)
     # Deviations (named, off by default) for late information over a slow or lossy link
     # (swarm/protocol/link.py): each neighbour's published point P advanced by its published
     # velocity over the state's age (`neighbour_extrapolate`), and the age past which a
@@ -169,6 +175,7 @@ class ControllerParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown
             "sensing_radius",
             "d_near",
             "contact_guard_distance",
+            "accel_max",
             "endgame_gain",
             "endgame_limit",
             "local_filter_s",

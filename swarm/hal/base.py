@@ -19,6 +19,8 @@ class RobotHAL(abc.ABC):
     key: str
     limits: MotorLimits
     _frame: SensorFrame | None = None
+    # When (time.monotonic) the current frame's measurement reached this HAL; None: unknown.
+    received_at: float | None = None
 
     @abc.abstractmethod
     def wait_frame(self, timeout: float) -> SensorFrame | None:

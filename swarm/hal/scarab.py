@@ -192,6 +192,7 @@ class ScarabHAL(RobotHAL):
         """Lock held."""
         cfg = self.config
         pose = self._latest["pose"]
+        self.received_at = pose.received
         obj, scan = self._latest["object"], self._latest["scan"]
         now = time.monotonic()
         prev = self._frame

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import queue
+import time
 
 import zenoh
 
@@ -26,7 +27,7 @@ class SimulatedHAL(RobotHAL):
         self.session, self.keys, self.key = session, keys, key
         self.limits = limits or MotorLimits()
         self.inbox = bus.Inbox(SensorFrame, f"hal {key}")
-        self._frames: queue.Queue[SensorFrame] = queue.Queue(maxsize=1000)
+        self._frames: queue.Queue[tuple[float, SensorFrame]] = queue.Queue(maxsize=1000)
         self._frame: SensorFrame | None = None
         self._seq = 0
         self._cmd = session.declare_publisher(keys.cmd(key), **bus.qos("cmd"))
@@ -41,19 +42,19 @@ class SimulatedHAL(RobotHAL):
         if frame is None:
             return
         try:
-            self._frames.put_nowait(frame)
+            self._frames.put_nowait((time.monotonic(), frame))
         except queue.Full:
             self.inbox.reject(str(sample.key_expr), "backlog", "frame queue full")
 
     def wait_frame(self, timeout: float) -> SensorFrame | None:
         try:
-            frame = self._frames.get(timeout=timeout)
+            received, frame = self._frames.get(timeout=timeout)
         except queue.Empty:
             return None
         if not frame.lockstep:
             while True:  # realtime: only the newest frame matters
                 try:
-                    frame = self._frames.get_nowait()
+                    received, frame = self._frames.get_nowait()
                 except queue.Empty:
                     break
         if self._frame is not None and frame.tick <= self._frame.tick:
@@ -61,7 +62,7 @@ class SimulatedHAL(RobotHAL):
                 self.keys.sensors(self.key), "stale", f"tick {frame.tick} <= {self._frame.tick}"
             )
             return self.wait_frame(timeout)
-        self._frame = frame
+        self._frame, self.received_at = frame, received
         return frame
 
     def set_velocity(self, v: float, w: float) -> tuple[float, float]:

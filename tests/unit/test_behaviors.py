@@ -623,3 +623,58 @@ def test_guard_projection_is_the_written_out_formula_bit_for_bit():
         along = ex * ux + ey * uy
         want = [ux, uy] if along <= 0 else [ux - along * ex, uy - along * ey]
         assert out.tolist() == want
+
+
+def _head_on(reach: bool, latency: float, dt: float = 0.01) -> float:
+    """One robot drives at 0.3 m/s towards one standing still, deciding on what it knew
+    `latency` s ago, its speed changing at most 1 m/s² (the SCARAB's); its closest approach."""
+    base, lag = 0.42, round(latency / dt)  # 2 r_i + contact_guard_distance
+    q, v, other = np.zeros(2), np.array([0.3, 0.0]), np.array([[1.2, 0.0]])
+    past = [(q.copy(), v.copy())] * (lag + 1)
+    closest = np.inf
+    for _ in range(400):
+        q_seen, v_seen = past[-lag - 1]
+        distance = base
+        if reach:
+            distance = base + control.guard_reach(
+                q_seen, v_seen, other, np.zeros((1, 2)), np.array([latency]), 1.0
+            )
+        u = control.contact_guard(np.array([0.3, 0.0]), q_seen, other, distance, "project")
+        v = v + np.clip(u - v, -1.0 * dt, 1.0 * dt)
+        q = q + v * dt
+        past.append((q.copy(), v.copy()))
+        closest = min(closest, float(np.hypot(*(other[0] - q))))
+    return closest
+
+
+def test_a_late_robot_at_full_speed_drives_into_its_neighbour_unless_the_guard_reaches_ahead():
+    fenders = 0.30  # two 0.15 m fenders touch
+    assert _head_on(reach=False, latency=0.3) < fenders  # 9 cm late + 4.5 cm braking > 12 cm
+    assert _head_on(reach=True, latency=0.3) > fenders + 0.02
+    assert _head_on(reach=False, latency=0.0) > fenders  # on time, the plain guard suffices
+
+
+def test_guard_reach_is_travel_while_late_plus_braking_and_only_when_closing():
+    q, v = np.zeros(2), np.array([0.3, 0.0])
+    nbrs = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0]])  # ahead, behind, abeam
+    reach = control.guard_reach(q, v, nbrs, np.zeros((3, 2)), np.array([0.2, 0.2, 0.2]), 1.0)
+    assert reach == pytest.approx([0.3 * 0.2 + 0.3**2 / 2, 0.0, 0.0])
+    both = control.guard_reach(q, v, nbrs[:1], np.array([[-0.1, 0.0]]), np.array([0.0]), 1.0)
+    assert both == pytest.approx([0.4**2 / 2])  # the neighbour closing too
+
+
+def test_loop_latency_is_the_command_age_beyond_the_best_transit():
+    from swarm.agent_core import LoopLatency
+
+    late = LoopLatency(window=5, recent=3)
+    assert late.estimate() == 0.0
+    for k, (transit, work) in enumerate([(0.01, 0.002), (0.03, 0.002), (0.01, 0.15)]):
+        stamp = 100.0 + 0.05 * k
+        late.frame(stamp, 7.0 + stamp + transit)  # the local clock runs 7 s ahead of the world
+        late.command(stamp, 7.0 + stamp + transit + work)
+    assert late.estimate() == pytest.approx(0.15)  # the slow step, beyond the 10 ms transit
+    for k in range(3, 6):
+        stamp = 100.0 + 0.05 * k
+        late.frame(stamp, 7.01 + stamp)
+        late.command(stamp, 7.012 + stamp)
+    assert late.estimate() == pytest.approx(0.002)
