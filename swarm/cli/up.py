@@ -19,7 +19,7 @@ def _up(args: argparse.Namespace) -> int:
     sc = scenario_from(args)
     if sc.robots:  # 0: robots join later (swarm join)
         sc.check_team()
-    return launch(UpOptions.from_args(args), sc, host)
+    return launch(UpOptions.from_args(args, host), sc, host)
 
 
 def add_up_command(sub: argparse._SubParsersAction) -> None:
@@ -57,7 +57,10 @@ def add_up_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--listen", action="append", help="this host's router endpoint (repeatable)")
     p.add_argument("--peer", dest="peers", action="append", help="another host's router")
     p.add_argument("--robot-keys", help="comma-separated keys of this host's robots")
+    # A role table's flags (swarm/run/host_plan.py, HostSettings): each dest its field's name.
     p.add_argument("--hal", choices=["simulated", "scarab"], help="agents' HAL (scarab: ROS 2)")
     p.add_argument("--hal-config", help="scarab: the robots' ROS 2 configuration (TOML)")
-    p.add_argument("--ros2-config", help="the world's ROS 2 face configuration (TOML)")
+    p.add_argument(
+        "--ros2-config", dest="world_ros2", help="the world's ROS 2 face configuration (TOML)"
+    )
     p.set_defaults(handler=_up, connect=None)

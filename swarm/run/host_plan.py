@@ -13,17 +13,27 @@ import msgspec
 
 from swarm.protocol import bus, security, zenoh_config
 from swarm.run.processes import free_port
-from swarm.run.role_spec import HalKind, TrackerOptions
+from swarm.run.role_spec import AgentOptions, SupervisorOptions, TrackerOptions, WorldOptions
 from swarm.scenario.config import Scenario
 
 ROLES = ("router", "world", "tracker", "supervisor", "agents", "dashboard")
+# A host's role tables and the role options each holds.
+TABLES: dict[str, type[msgspec.Struct]] = {
+    "agent": AgentOptions,
+    "world": WorldOptions,
+    "tracker": TrackerOptions,
+    "supervisor": SupervisorOptions,
+}
 DEFAULT_ROLES = ["router", "world", "supervisor", "agents", "dashboard"]
 
 
 class HostSettings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
     """What places one host in a run, from its deployment file (deploy/*.toml, these keys) or
     from `swarm up`'s flags of the same names; None leaves a key to the next source (the
-    command line over the file over the defaults: every role, on loopback)."""
+    command line over the file over the defaults: every role, on loopback). A role's own
+    options are its table, the role spec's Struct (swarm/run/role_spec.py): `[agent]`,
+    `[world]`, `[tracker]`, `[supervisor]`; `swarm up`'s flags of a table's fields' names go
+    into it, over the file's."""
 
     run: str | None = None
     roles: list[str] | None = None
@@ -31,12 +41,12 @@ class HostSettings(msgspec.Struct, frozen=True, forbid_unknown_fields=True, kw_o
     peers: list[str] | None = None  # other hosts' routers that ours connects to
     connect: str | None = None  # where this host's processes connect
     robot_keys: list[str] | None = None
-    hal: HalKind | None = None
-    hal_config: str | None = None
-    ros2_config: str | None = None  # the world's ROS 2 face (default: the HAL's config)
     scenario: str | None = None
     dashboard_port: int | None = None
-    tracker: TrackerOptions | None = None  # the tracker role's options ([tracker] in a file)
+    agent: AgentOptions | None = None  # the robots' HAL (each robot's key: `robot_keys`)
+    world: WorldOptions | None = None  # with a SCARAB HAL its ROS 2 face defaults to the HAL's
+    tracker: TrackerOptions | None = None
+    supervisor: SupervisorOptions | None = None
     # Role (router, world, tracker, supervisor, dashboard, launcher, agents) → security file;
     # the agents' may contain {key}, e.g. "robot-{key}.toml" (swarm/protocol/security.py).
     security: dict[str, str] | None = None
@@ -62,11 +72,11 @@ class HostPlan(msgspec.Struct, kw_only=True):
     peers: list[str]
     connect: str
     robot_keys: list[str]
-    hal: HalKind = "simulated"
-    hal_config: str | None = None
-    ros2_config: str | None = None
     dashboard_port: int = 8080
+    agent: AgentOptions = AgentOptions()
+    world: WorldOptions = WorldOptions()
     tracker: TrackerOptions = TrackerOptions()
+    supervisor: SupervisorOptions = SupervisorOptions()
     security: dict[str, str] = {}
 
     def env(self, role: str, key: str = "") -> dict[str, str] | None:
@@ -89,10 +99,14 @@ def load_host_config(path: str | Path) -> HostSettings:
         if role not in (*ROLES, "launcher"):
             raise ValueError(f"{path}: [security] {role!r} is not a role ({list(ROLES)})")
         security[role] = file if Path(file).is_absolute() else str(path.parent / file)
-    return msgspec.structs.replace(
+    if host.agent is not None and host.agent.key is not None:
+        raise ValueError(f"{path}: [agent] key: a host names its robots in robot_keys")
+    replace = msgspec.structs.replace
+    return replace(
         host,
-        hal_config=_absolute(path, host.hal_config),
-        ros2_config=_absolute(path, host.ros2_config),
+        agent=host.agent and replace(host.agent, hal_config=_absolute(path, host.agent.hal_config)),
+        world=host.world and replace(host.world, ros2=_absolute(path, host.world.ros2)),
+        tracker=host.tracker and replace(host.tracker, ros2=_absolute(path, host.tracker.ros2)),
         scenario=_absolute(path, host.scenario),
         security=security or host.security,
     )
@@ -111,16 +125,13 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
     port: int | None = None  # the router's, with the router role and no endpoint given
     no_dashboard: bool = False
     runs_dir: str = "runs"
-    report: str | None = None  # default RUNS/RUN/report.json
-    trace: str | None = None
     record: bool = True
-    exit_when_done: bool = False
-    wait_start: bool = False
 
     @classmethod
-    def from_args(cls, args: argparse.Namespace) -> UpOptions:
+    def from_args(cls, args: argparse.Namespace, file: HostSettings | None = None) -> UpOptions:
         """The options of `swarm up`'s parser (swarm/cli/up.py): each field from the flag of
-        its name, but the comma-separated lists, `--run`'s default and `--no-record`."""
+        its name, but the comma-separated lists, `--run`'s default and `--no-record`; a role
+        table's fields from the flags of their names given, over the host `file`'s table."""
 
         def listed(value: str | None) -> list[str] | None:
             return [v.strip() for v in value.split(",") if v.strip()] if value else None
@@ -130,13 +141,26 @@ class UpOptions(msgspec.Struct, frozen=True, kw_only=True):
                 name: getattr(args, name) for name in kind.__struct_fields__ if hasattr(args, name)
             }
 
-        host = named(HostSettings) | {
+        def table(name: str, kind: type[msgspec.Struct]) -> Any:
+            """The file's table with the flags given for its fields: each flag's destination
+            is the field's name, or TABLE_FIELD where another table has the same field."""
+            given = {}
+            for field in kind.__struct_fields__:
+                value = getattr(args, f"{name}_{field}", getattr(args, field, None))
+                if value not in (None, False):
+                    given[field] = value
+            mine = getattr(file, name) if file is not None else None
+            return msgspec.structs.replace(mine or kind(), **given) if given else mine
+
+        host = {k: v for k, v in named(HostSettings).items() if k not in TABLES} | {
             "run": None if args.run == "demo" else args.run,  # "demo": --run's default
             "roles": listed(args.roles),
             "robot_keys": listed(args.robot_keys),
         }
-        given = named(cls) | {"host": host, "record": not args.no_record}
-        return msgspec.convert(given, cls)
+        tables = {name: table(name, kind) for name, kind in TABLES.items()}
+        settings = msgspec.structs.replace(msgspec.convert(host, HostSettings), **tables)
+        up = msgspec.convert(named(cls) | {"record": not args.no_record}, cls)
+        return msgspec.structs.replace(up, host=settings)
 
 
 def host_plan(options: UpOptions, sc: Scenario, file: HostSettings | None = None) -> HostPlan:
@@ -162,10 +186,10 @@ def host_plan(options: UpOptions, sc: Scenario, file: HostSettings | None = None
         peers=list(host.peers or []),
         connect=host.connect or (listen[0] if "router" in roles else zenoh_config.DEFAULT_ENDPOINT),
         robot_keys=list(host.robot_keys or [bus.robot_key(i) for i in range(sc.robots)]),
-        hal=host.hal or "simulated",
-        hal_config=host.hal_config,
-        ros2_config=host.ros2_config,
         dashboard_port=host.dashboard_port or 8080,
+        agent=host.agent or AgentOptions(),
+        world=host.world or WorldOptions(),
         tracker=host.tracker or TrackerOptions(),
+        supervisor=host.supervisor or SupervisorOptions(),
         security=dict(host.security or {}),
     )

@@ -15,22 +15,19 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import msgspec
 import zenoh
+from msgspec.structs import replace as replace_struct
 
 from swarm.protocol import bus
 from swarm.protocol.messages import LauncherCommand, TaskStatus, WorldCommand, encode
 from swarm.run.host_plan import HostPlan, HostSettings, UpOptions, host_plan
 from swarm.run.processes import ProcessGroup
 from swarm.run.role_spec import (
-    AgentOptions,
     DashboardOptions,
     RecordOptions,
     RoleOptions,
     RoleSpec,
     RouterOptions,
-    SupervisorOptions,
-    WorldOptions,
     write_spec,
 )
 from swarm.scenario.config import Scenario
@@ -113,37 +110,35 @@ class RoleCommands:
         return self.spec(RecordOptions(out=str(bag)), False)
 
     def world(self) -> RoleSpec:
-        plan = self.plan
-        ros2 = (plan.ros2_config or plan.hal_config or "") if plan.hal == "scarab" else None
+        world, agent = self.plan.world, self.plan.agent
+        ros2 = world.ros2
+        if ros2 is None and agent.hal == "scarab":  # the robots' ROS 2 face, as their HAL's
+            ros2 = agent.hal_config or ""
         # A killed robot's body stays on the floor when a fault says so.
         keep = any(f.body == "stays" for f in self.scenario.faults)
-        return self.spec(
-            WorldOptions(supervised=True, ros2=ros2, departed="keep" if keep else None)
-        )
+        departed = "keep" if keep else world.departed
+        return self.spec(replace_struct(world, supervised=True, ros2=ros2, departed=departed))
 
     def tracker(self) -> RoleSpec:
         tracker = self.plan.tracker
-        config = tracker.ros2 or self.plan.ros2_config or self.plan.hal_config
-        return self.spec(msgspec.structs.replace(tracker, ros2=config))
+        config = tracker.ros2 or self.plan.world.ros2 or self.plan.agent.hal_config
+        return self.spec(replace_struct(tracker, ros2=config))
 
     def supervisor(self, exit_when_done: bool) -> RoleSpec:
-        trace = self.options.trace
+        trace = self.plan.supervisor.trace
         return self.spec(
-            SupervisorOptions(
+            replace_struct(
+                self.plan.supervisor,
                 report=str(self.report),
                 trace=str(Path(trace).resolve()) if trace else None,
-                wait_start=self.options.wait_start,
                 exit_when_done=exit_when_done,
             )
         )
 
     def agent(self, key: str) -> RoleSpec:
-        plan = self.plan
-        scarab = plan.hal == "scarab"
-        options = AgentOptions(
-            key=key, hal=plan.hal, hal_config=plan.hal_config if scarab else None
-        )
-        return self.spec(options)
+        agent = self.plan.agent
+        hal_config = agent.hal_config if agent.hal == "scarab" else None
+        return self.spec(replace_struct(agent, key=key, hal_config=hal_config))
 
     def dashboard(self) -> RoleSpec:
         return self.spec(DashboardOptions(port=self.plan.dashboard_port), False)
@@ -157,10 +152,11 @@ class Launch:
         self.roles = plan.roles
         self.folder = Path(options.runs_dir) / plan.run
         self.folder.mkdir(parents=True, exist_ok=True)
-        self.report = Path(options.report) if options.report else self.folder / "report.json"
+        report = plan.supervisor.report
+        self.report = Path(report) if report else self.folder / "report.json"
         self.commands = RoleCommands(plan, options, sc, self.report, self.folder)
         # Without a dashboard nobody can stop the run but the task's end.
-        self.exit_when_done = options.exit_when_done or "dashboard" not in self.roles
+        self.exit_when_done = plan.supervisor.exit_when_done or "dashboard" not in self.roles
         self.group = ProcessGroup(self.folder)
         self.status = StatusBoard()
         self.requests: list[LauncherCommand] = []
@@ -179,7 +175,7 @@ class Launch:
         print(
             f"run {plan.run}: roles {','.join(self.roles)}; "
             f"robots {','.join(plan.robot_keys) or '-'}; object {sc.object}, clock {sc.clock}, "
-            f"seed {sc.seed}, HAL {plan.hal}; logs in {self.folder}",
+            f"seed {sc.seed}, HAL {plan.agent.hal}; logs in {self.folder}",
             flush=True,
         )
         session = None

@@ -137,8 +137,8 @@ def test_deployment_examples_are_valid(tmp_path):
         host = load_host_config(path)
         sc = load_scenario(Path(host.scenario))
         plans[path.stem] = host_plan(UpOptions(), sc, host)
-        assert plans[path.stem].run == "lab" and plans[path.stem].hal == "scarab"
-        assert Path(plans[path.stem].hal_config) == deploy / "robot.toml"
+        assert plans[path.stem].run == "lab" and plans[path.stem].agent.hal == "scarab"
+        assert Path(plans[path.stem].agent.hal_config) == deploy / "robot.toml"
     assert plans["operator"].roles == ["router", "tracker", "supervisor", "dashboard"]
     assert plans["operator"].connect == "tcp/127.0.0.1:7447"
     assert plans["robot-r01"].robot_keys == ["r01"] and plans["robot-r01"].roles == ["agents"]

@@ -5,6 +5,7 @@ the real parser and the role's own loader; an option renamed fails here, not in 
 import json
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from swarm.cli import build_parser
@@ -47,7 +48,10 @@ def _started(commands: RoleCommands, name: str, spec: rs.RoleSpec):
 
 def test_every_role_of_a_simulated_host_starts_from_what_it_was_given(tmp_path):
     host = HostSettings(run="lab", listen=["tcp/127.0.0.1:7999"])
-    options = UpOptions(host=host, trace="t.json", wait_start=True)
+    host = msgspec.structs.replace(
+        host, supervisor=rs.SupervisorOptions(trace="t.json", wait_start=True)
+    )
+    options = UpOptions(host=host)
     sc = Scenario(robots=3, faults=(Fault("kill", 1, 2.0),), link="wifi-lab")
     commands = _commands(options, tmp_path, sc)
     _, router = _started(commands, "router", commands.router())
@@ -79,8 +83,7 @@ def test_a_scarab_host_gives_its_ros2_configs_to_world_tracker_and_agents(tmp_pa
             run="lab",
             roles=["router", "tracker", "supervisor", "agents"],
             peers=["tcp/10.0.0.2:7447"],
-            hal="scarab",
-            hal_config="/etc/robot.toml",
+            agent=rs.AgentOptions(hal="scarab", hal_config="/etc/robot.toml"),
             tracker=rs.TrackerOptions(smoothing=2.0),
         )
     )
@@ -195,3 +198,39 @@ def test_the_dashboard_port_of_a_host_file_is_used_and_the_command_line_wins(tmp
     assert host_plan(UpOptions(), Scenario(), file).dashboard_port == 9000
     options = UpOptions.from_args(_parse(["up", "--dashboard-port", "9100"]))
     assert host_plan(options, Scenario(), file).dashboard_port == 9100
+
+
+def test_a_host_files_role_tables_and_the_flags_meet_field_by_field(tmp_path):
+    from swarm.run.host_plan import load_host_config
+
+    path = tmp_path / "host.toml"
+    path.write_text(
+        '[agent]\nhal = "scarab"\nhal_config = "robot.toml"\n'
+        "[world]\narena = 6.0\n[supervisor]\nwait_start = true\n"
+    )
+    file = load_host_config(path)
+    argv = ["up", "--hal-config", "/etc/r.toml", "--exit-when-done", "--ros2-config", "/etc/w"]
+    options = UpOptions.from_args(_parse(argv), file)
+    sc = Scenario(robots=3)
+    commands = RoleCommands(host_plan(options, sc, file), options, sc, REPORT, tmp_path)
+    _, agent = _started(commands, "agent-000", commands.agent("r01"))
+    assert (agent.hal, agent.hal_config) == ("scarab", "/etc/r.toml")
+    _, world = _started(commands, "world", commands.world())
+    assert (world.arena, world.ros2, world.supervised) == (6.0, "/etc/w", True)
+    _, sup = _started(commands, "supervisor", commands.supervisor(exit_when_done=True))
+    assert sup.wait_start and sup.report == str(REPORT)
+    assert commands.world().options.ros2 == "/etc/w"
+    plain = host_plan(
+        UpOptions.from_args(_parse(["up", "--hal", "simulated"]), file), Scenario(), file
+    )
+    assert plain.agent.hal == "simulated"  # a flag given wins even at its default value
+    assert load_host_config(path).agent.hal_config == str(tmp_path / "robot.toml")
+
+
+def test_an_agent_table_naming_a_key_is_refused(tmp_path):
+    from swarm.run.host_plan import load_host_config
+
+    path = tmp_path / "host.toml"
+    path.write_text('[agent]\nkey = "r01"\n')
+    with pytest.raises(ValueError, match=r"\[agent\] key"):
+        load_host_config(path)

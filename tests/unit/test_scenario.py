@@ -176,8 +176,13 @@ def test_bad_host_files_name_the_file_and_the_key(tmp_path):
     path.write_text("dashboard_port = 80.5\n")
     with pytest.raises(ValueError, match=r"host.toml: Expected `int \| null`, got `float`"):
         load_host_config(path)
-    path.write_text('hal = "lego"\n')
-    with pytest.raises(ValueError, match=r"host.toml: Invalid enum value 'lego' - at `\$.hal`"):
+    path.write_text('[agent]\nhal = "lego"\n')
+    with pytest.raises(
+        ValueError, match=r"host.toml: Invalid enum value 'lego' - at `\$.agent.hal`"
+    ):
+        load_host_config(path)
+    path.write_text('hal = "scarab"\n')  # the agents' option, in their table
+    with pytest.raises(ValueError, match=r"host.toml: Object contains unknown field `hal`"):
         load_host_config(path)
 
 
