@@ -104,7 +104,9 @@ def test_three_hosts_cage_and_a_cut_host_stops_safely(hosts, tmp_path):
             procs.append(hosts.popen(i, relay, tmp_path / f"relay{i}.log"))
         for host, cfg in configs.items():
             path = tmp_path / f"host{host}.toml"
-            path.write_text(toml({"run": run, "hal": "scarab", "scenario": "scenario.toml", **cfg}))
+            path.write_text(
+                toml({"run": run, "agent": {"hal": "scarab"}, "scenario": "scenario.toml", **cfg})
+            )
             argv = [
                 "-m",
                 "swarm",
