@@ -212,7 +212,7 @@ class AgentCore:
                 global_closure=task.global_closure,
                 holding=self.own_reference.holding,
                 obstacles=self.obstacles(frame),
-                velocity=self._velocity(frame) if p.contact_guard_reach else None,
+                velocity=self._velocity(frame) if p.moves_guard else None,
                 latency=latency,
             )
         except ValueError as exc:
@@ -253,7 +253,7 @@ class AgentCore:
                 x, y = x + s.vx * age, y + s.vy * age
             if math.hypot(x - qx, y - qy) > p.sensing_radius:
                 continue
-            if p.contact_guard_reach:  # a state of the last period is not late
+            if p.moves_guard:  # a state of the last period is not late
                 late = age - frame.dt if age > 1.5 * frame.dt else 0.0
                 rows.append((robot, x, y, s.mode, s.quorum, s.vx, s.vy, late))
             else:

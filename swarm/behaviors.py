@@ -13,7 +13,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarm.control.cage import Cage
-from swarm.control.fields import control_velocity, guard_reach, saturate, unicycle_command
+from swarm.control.fields import (
+    control_velocity,
+    guard_bound,
+    guard_reach,
+    saturate,
+    unicycle_command,
+)
 from swarm.control.modes import Mode, ModeState, desired_mode, distance_to_cage, mode_transition
 from swarm.control.params import ControllerParams, finite_point
 from swarm.control.quorum import (
@@ -172,13 +178,17 @@ class CagingController:
         dist2 = np.add.reduce(rel * rel, axis=1)
         sensed = dist2 <= p.sensing_radius**2
         nbr_q = neighbours.positions[sensed]
-        reach = None
-        if p.contact_guard_reach and velocity is not None and neighbours.velocities is not None:
+        reach = bound = None
+        moving = p.contact_guard_reach or p.contact_guard_brake
+        if moving and velocity is not None and neighbours.velocities is not None:
             assert neighbours.late is not None
             late = latency + neighbours.late[sensed]
-            reach = guard_reach(
-                q, velocity, nbr_q, neighbours.velocities[sensed], late, p.accel_max
-            )
+            v_nbrs = neighbours.velocities[sensed]
+            if p.contact_guard_reach:
+                reach = guard_reach(q, velocity, nbr_q, v_nbrs, late, p.accel_max)
+            if p.contact_guard_brake:
+                distance = 2 * p.element_radius + p.contact_guard_distance
+                bound = guard_bound(q, velocity, nbr_q, v_nbrs, late, p.accel_max, distance)
 
         # Quorum and closure (eqs 17-22) about the centre of the mode the robot is in.
         centre = _cage_centre(mode, object_centre, reference)
@@ -209,6 +219,7 @@ class CagingController:
             self._spacing(q, centre, cage, new_mode, neighbours, dist2, adjacency.at),
             obstacles,
             reach,
+            bound,
         )
         v, w = unicycle_command(u, theta, p.offset, p.v_max, p.w_max)
         return Decision(
@@ -261,6 +272,7 @@ class CagingController:
         spacing: Array | None,
         obstacles: Array | None,
         reach: Array | None = None,
+        bound: Array | None = None,
     ) -> tuple[Array, bool]:
         """The velocity of P in `mode` (eq 14 with the mode's gains, the feed-forward ċ in
         TRANSPORT only), and whether the robot is beyond the workspace disc."""
@@ -282,6 +294,7 @@ class CagingController:
             spacing,
             obstacles,
             reach,
+            bound,
         )
         return u, False
 

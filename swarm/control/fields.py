@@ -199,11 +199,13 @@ def control_velocity(
     spacing: Array | None = None,
     obstacles: Array | None = None,
     reach: Array | None = None,
+    bound: Array | None = None,
 ) -> Array:
     """Eq 14: u_i = −K_N ∇φ_i f(N_i) − K_T ∇×ψ_i g(T_i) (+ ċ when the feed-forward is on, + the
     even-spacing velocity when given); the contact guard acts on the sum, keeping clear of the
     neighbours and of `obstacles` (points P of robots no longer heard, `departed_obstacle_s`),
-    reaching `reach` (m, per neighbour; `guard_reach`) farther towards each neighbour."""
+    reaching `reach` (m, per neighbour; `guard_reach`) farther towards each neighbour and
+    closing on each no faster than `bound` (m/s, per neighbour; `guard_bound`)."""
     q_i = finite_point(q_i, "q_i")
     c = finite_point(c, "c")
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
@@ -228,9 +230,12 @@ def control_velocity(
     if params.contact_guard:
         distance: float | Array = 2 * params.element_radius + params.contact_guard_distance
         near = q_nbrs if obstacles is None or not len(obstacles) else np.vstack((q_nbrs, obstacles))
+        extra = len(near) - m
         if reach is not None:
-            distance = distance + np.concatenate((reach, np.zeros(len(near) - m)))
-        u = contact_guard(u, q_i, near, distance, params.contact_guard_rule)
+            distance = distance + np.concatenate((reach, np.zeros(extra)))
+        if bound is not None:
+            bound = np.concatenate((bound, np.full(extra, np.inf)))
+        u = contact_guard(u, q_i, near, distance, params.contact_guard_rule, bound)
     return u
 
 
@@ -265,11 +270,41 @@ def guard_reach(
     return reach
 
 
+def guard_bound(
+    q_i: Array,
+    v_i: Array,
+    q_nbrs: Array,
+    v_nbrs: Array,
+    late: Array,
+    accel_max: float,
+    distance: float,
+) -> Array:
+    """`contact_guard_brake`: the speed at which the robot may close on each neighbour and still
+    stop short of `distance` braking at `accel_max`: the neighbour's own speed away plus
+    sqrt(2 accel_max g), g the gap beyond `distance` less what the two close while the robot's
+    information is `late` (s, per neighbour). Dot products written out (never BLAS)."""
+    rel = np.asarray(q_nbrs, dtype=float).reshape(-1, 2) - q_i
+    dist = np.sqrt(np.add.reduce(rel * rel, axis=1))
+    ex, ey = rel[:, 0] / np.maximum(dist, 1e-9), rel[:, 1] / np.maximum(dist, 1e-9)
+    v_nbrs = np.asarray(v_nbrs, dtype=float).reshape(-1, 2)
+    away = v_nbrs[:, 0] * ex + v_nbrs[:, 1] * ey
+    closing = np.maximum((v_i[0] - v_nbrs[:, 0]) * ex + (v_i[1] - v_nbrs[:, 1]) * ey, 0.0)
+    gap = np.maximum(dist - distance - closing * np.asarray(late, dtype=float), 0.0)
+    bound: Array = away + np.sqrt(2 * accel_max * gap)
+    return bound
+
+
 def contact_guard(
-    u: Array, q_i: Array, q_nbrs: Array, distance: float | Array, rule: str = "stop"
+    u: Array,
+    q_i: Array,
+    q_nbrs: Array,
+    distance: float | Array,
+    rule: str = "stop",
+    bound: Array | None = None,
 ) -> Array:
     """Keep u from closing the distance to any neighbour nearer than `distance` (one for all,
-    or one per neighbour).
+    or one per neighbour), and with `bound` (m/s, per neighbour) from closing on any faster
+    than that (`contact_guard_brake`; within `distance`, no faster than min(bound, 0)).
 
     "stop" zeroes u (it never invents motion the fields did not ask for, e.g. into the cage).
     "project" returns the u' nearest to u with u'·e_j ≤ 0 for every such neighbour's direction
@@ -279,6 +314,8 @@ def contact_guard(
     q_nbrs = np.asarray(q_nbrs, dtype=float).reshape(-1, 2)
     if len(q_nbrs) == 0:
         return u
+    if bound is not None:
+        return _bounded_guard(u, q_i, q_nbrs, distance, rule, bound)
     rel = q_nbrs - q_i
     dist2 = np.add.reduce(rel * rel, axis=1)
     # A neighbour exactly at q_i gives no direction to guard (the pair terms separate them).
@@ -307,6 +344,50 @@ def contact_guard(
         cost = (cx - ux) * (cx - ux) + (cy - uy) * (cy - uy)
         if cost < best_cost:
             best, best_cost = (cx, cy), cost
+    return np.array(best)
+
+
+def _bounded_guard(
+    u: Array, q_i: Array, q_nbrs: Array, distance: float | Array, rule: str, bound: Array
+) -> Array:
+    """`contact_guard` with per-neighbour speed bounds: the u' nearest to u with u'·e_j ≤ b_j
+    for every neighbour that can bind (b_j below |u|, or nearer than `distance`, where
+    b_j = min(bound_j, 0)); candidates are u projected onto one constraint's line or onto the
+    meeting point of two, and zero; if none is feasible, the least violating one."""
+    rel = q_nbrs - q_i
+    dist2 = np.add.reduce(rel * rel, axis=1)
+    ux, uy = float(u[0]), float(u[1])
+    speed = math.sqrt(ux * ux + uy * uy)
+    within = dist2 < np.asarray(distance) * np.asarray(distance)
+    b = np.where(within, np.minimum(bound, 0.0), bound)
+    binding = ((b < speed) & (dist2 > 1e-18)).nonzero()[0]
+    if len(binding) == 0:
+        return u
+    norms = np.sqrt(dist2[binding])
+    rows = zip(rel[binding].tolist(), norms.tolist(), b[binding].tolist(), strict=True)
+    cons: list[tuple[float, float, float]] = [(ex / n, ey / n, bj) for (ex, ey), n, bj in rows]
+
+    def violation(x: float, y: float) -> float:
+        return max(ex * x + ey * y - bj for ex, ey, bj in cons)
+
+    if violation(ux, uy) <= 1e-12:
+        return u
+    if rule == "stop":
+        return np.zeros(2)
+    candidates = [(0.0, 0.0)]
+    for ex, ey, bj in cons:
+        over = ex * ux + ey * uy - bj
+        candidates.append((ux - over * ex, uy - over * ey))
+    for a in range(len(cons)):
+        for c in range(a + 1, len(cons)):
+            (ax, ay, ab), (cx, cy, cb) = cons[a], cons[c]
+            det = ax * cy - ay * cx
+            if abs(det) > 1e-9:
+                candidates.append(((ab * cy - ay * cb) / det, (ax * cb - ab * cx) / det))
+    feasible = [(x, y) for x, y in candidates if violation(x, y) <= 1e-12]
+    if not feasible:
+        return np.array(min(candidates, key=lambda xy: violation(*xy)))
+    best = min(feasible, key=lambda xy: (xy[0] - ux) ** 2 + (xy[1] - uy) ** 2)
     return np.array(best)
 
 

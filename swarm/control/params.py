@@ -145,6 +145,11 @@ class ControllerParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown
     # travels while its information is late (the neighbour's state older than a period, its own
     # frame-to-command latency), s × age. Lockstep on a clean link has no late information.
     contact_guard_reach: bool = False
+    # Robustness measure (named, off by default): the guard also bounds the speed at which the
+    # robot closes on each neighbour so that braking at accel_max it stops short of the guard's
+    # distance, less what it covers while its information is late: the neighbour's speed away
+    # plus sqrt(2 accel_max gap) (a braking barrier).
+    contact_guard_brake: bool = False
     accel_max: float = 1.0  # m/s², the braking the guard counts on (the SCARAB's)
     # Deviations (named, off by default) for late information over a slow or lossy link
     # (swarm/protocol/link.py): each neighbour's published point P advanced by its published
@@ -247,6 +252,11 @@ class ControllerParams(msgspec.Struct, frozen=True, kw_only=True, forbid_unknown
                 raise ValueError(
                     f"ControllerParams.{name} must be one of {allowed}, got {getattr(self, name)!r}"
                 )
+
+    @property
+    def moves_guard(self) -> bool:
+        """The contact guard reads the robots' velocities and their information's lateness."""
+        return self.contact_guard_reach or self.contact_guard_brake
 
     @property
     def quorum_contact(self) -> float:

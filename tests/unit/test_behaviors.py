@@ -625,7 +625,7 @@ def test_guard_projection_is_the_written_out_formula_bit_for_bit():
         assert out.tolist() == want
 
 
-def _head_on(reach: bool, latency: float, dt: float = 0.01) -> float:
+def _head_on(reach: bool, latency: float, dt: float = 0.01, brake: bool = False) -> float:
     """One robot drives at 0.3 m/s towards one standing still, deciding on what it knew
     `latency` s ago, its speed changing at most 1 m/s² (the SCARAB's); its closest approach."""
     base, lag = 0.42, round(latency / dt)  # 2 r_i + contact_guard_distance
@@ -639,7 +639,11 @@ def _head_on(reach: bool, latency: float, dt: float = 0.01) -> float:
             distance = base + control.guard_reach(
                 q_seen, v_seen, other, np.zeros((1, 2)), np.array([latency]), 1.0
             )
-        u = control.contact_guard(np.array([0.3, 0.0]), q_seen, other, distance, "project")
+        bound = None
+        if brake:
+            late = np.array([latency])
+            bound = control.guard_bound(q_seen, v_seen, other, np.zeros((1, 2)), late, 1.0, base)
+        u = control.contact_guard(np.array([0.3, 0.0]), q_seen, other, distance, "project", bound)
         v = v + np.clip(u - v, -1.0 * dt, 1.0 * dt)
         q = q + v * dt
         past.append((q.copy(), v.copy()))
@@ -678,3 +682,22 @@ def test_loop_latency_is_the_command_age_beyond_the_best_transit():
         late.frame(stamp, 7.01 + stamp)
         late.command(stamp, 7.012 + stamp)
     assert late.estimate() == pytest.approx(0.002)
+
+
+@pytest.mark.parametrize("latency", [0.0, 0.3, 0.5])
+def test_the_braking_barrier_stops_a_late_robot_short_of_the_guard_distance(latency):
+    assert _head_on(reach=False, latency=latency, brake=True) > 0.42 - 0.01
+
+
+def test_a_bounded_guard_caps_the_closing_speed_and_keeps_the_rest():
+    q, nbr = np.zeros(2), np.array([[1.0, 0.0]])
+    u = np.array([0.3, 0.1])
+    out = control.contact_guard(u, q, nbr, 0.42, "project", np.array([0.1]))
+    assert out == pytest.approx([0.1, 0.1])
+    assert control.contact_guard(u, q, nbr, 0.42, "project", np.array([0.5])) is u
+    near = np.array([[0.40, 0.0]])  # within the guard's distance: never closer, even if bound
+    assert control.contact_guard(u, q, near, 0.42, "project", np.array([0.2])) == pytest.approx(
+        [0.0, 0.1]
+    )
+    coming = control.contact_guard(u, q, near, 0.42, "project", np.array([-0.05]))
+    assert coming == pytest.approx([-0.05, 0.1])  # a neighbour closing in: give way
