@@ -42,7 +42,7 @@ from swarm.protocol.messages import (
     Task,
     encode,
 )
-from swarm.scenario.config import Scenario
+from swarm.scenario.config import CELL_MARGIN, Scenario
 from swarm.scenario.faults import FaultSchedule
 from swarm.scenario.streams import Streams
 from swarm.sim.floor import build_world
@@ -122,6 +122,12 @@ def run_inprocess(
     faults = FaultSchedule(sc.faults)
     stopped: set[str] = set()  # robots whose agent was killed or frozen
     transport_began: float | None = None  # when every running robot was first in TRANSPORT
+    # A robot uses no state from beyond its sensing radius, so on a clean link its neighbours'
+    # states are handed only to robots that can use them (each cell's 3 x 3 block); a link model
+    # draws per channel and `departed_obstacle_s` keeps silent robots, so both hear everyone.
+    near = None
+    if link is None and not params.departed_obstacle_s:
+        near = NearbyStates(params.sensing_radius + CELL_MARGIN)
     while not sup.done.is_set() and (max_ticks is None or world.tick < max_ticks):
         if link is not None:  # what was broadcast before this tick's frames went out
             _deliver(link, robots, announced)
@@ -172,12 +178,17 @@ def run_inprocess(
                 tap(wire.state(key), frame.stamp, encode(state))
                 tap(wire.cmd(key), frame.stamp, encode(MotorCommand(0, frame.tick, v, w)))
         floor.step(commands, stopped)
-        for key in commands:  # each state to every other robot, at the time it was sent
-            for other, core in robots.items():
-                if other != key and (
-                    link is None or link.send("state", key, other, truth.stamp, states[key])
-                ):
-                    core.hear(key, states[key], truth.stamp)
+        if near is not None:  # each state to the robots that can use it
+            for key, others in near.pairs({k: states[k] for k in commands}):
+                for other in others:
+                    robots[other].hear(key, states[key], truth.stamp)
+        else:  # each state to every other robot, at the time it was sent
+            for key in commands:
+                for other, core in robots.items():
+                    if other != key and (
+                        link is None or link.send("state", key, other, truth.stamp, states[key])
+                    ):
+                        core.hear(key, states[key], truth.stamp)
     results = {**sup.results(), "runner": "inprocess", "wall_time": time.monotonic() - wall0}
     results["ticks"] = world.tick
     results["faults"] = faults.applied
@@ -195,3 +206,31 @@ def _deliver(link: SimLink, robots: dict[str, AgentCore], tasks: list[Task]) -> 
             if link.send("task", "supervisor", key, task.stamp, task):
                 core.accept_task(task)
     tasks.clear()
+
+
+class NearbyStates:
+    """Which robots a state can matter to: those in the 3 x 3 block of `cell` m cells about the
+    sender, cells wider than the sensing radius by a margin (`CELL_MARGIN`), so every robot
+    within sensing range of the sender, now or after a period's motion, is among them."""
+
+    def __init__(self, cell: float) -> None:
+        self.cell = cell
+
+    def pairs(self, states: dict[str, RobotState]) -> list[tuple[str, list[str]]]:
+        """For each sender (in `states`' order), the others that hear it, in `states`' order."""
+        at = {key: bus.Keys.cell_of(s.x, s.y, self.cell) for key, s in states.items()}
+        cells: dict[tuple[int, int], list[str]] = {}
+        for key, c in at.items():
+            cells.setdefault(c, []).append(key)
+        order = {key: i for i, key in enumerate(states)}
+        out = []
+        for key, (cx, cy) in at.items():
+            others = [
+                other
+                for i in (-1, 0, 1)
+                for j in (-1, 0, 1)
+                for other in cells.get((cx + i, cy + j), ())
+                if other != key
+            ]
+            out.append((key, sorted(others, key=order.__getitem__)))
+        return out
