@@ -281,6 +281,7 @@ class Dashboard:
         self.replay_folder.visible = False
         with g.add_folder("Status"):
             self.status_md = g.add_markdown("waiting for the swarm…")
+            self.alerts_md = g.add_markdown("**Alerts:** none")
             self.legend = g.add_markdown(
                 "**Legend** — <span style='color:#f0a028'>● APPROACH</span> · "
                 "<span style='color:#2878f0'>● SURROUND</span> · "
@@ -408,6 +409,13 @@ class Dashboard:
                 f"**Overlaps now:** {truth.overlaps} · **contacts:** {truth.object_contacts}"
             )
         self.status_md.content = "\n\n".join(lines) or "waiting for the swarm…"
+        alerts = status.alerts if status is not None else []
+        self.alerts_md.content = (
+            "**Alerts** (newest first):\n\n"
+            + "\n\n".join(f"t={a.stamp:.1f} s — {a.text}" for a in reversed(alerts))
+            if alerts
+            else "**Alerts:** none"
+        )
         latched = status is not None and status.estop is not None
         for button in (self.start_button, self.hold_button, self.resume_button, self.apply_button):
             button.disabled = latched  # the supervisor refuses them until a re-arm

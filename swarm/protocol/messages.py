@@ -247,6 +247,22 @@ class EStop(Message, frozen=True):
     operator: Operator = ""
 
 
+AlertKind = Literal[
+    "battery_low", "robot_silent", "robot_back", "robot_gone", "regressed", "tracker_lost",
+    "tracker_back", "link_bad",
+]  # fmt: skip
+
+
+class Alert(Message, frozen=True):
+    """Something an operator should know, from what the supervisor hears (never the truth):
+    at run time `stamp`, about `robot` (None: the floor), in words."""
+
+    stamp: Time
+    kind: AlertKind
+    robot: RobotKey | None = None
+    text: Annotated[str, Meta(max_length=200)] = ""
+
+
 class SupervisorAck(Message, frozen=True):
     """Lockstep only: the supervisor has judged ground truth up to `judged` (-1: none yet) and the
     task in force is `task_seq`. The world waits for it, so task changes land on a fixed tick."""
@@ -270,6 +286,7 @@ class TaskStatus(Message, frozen=True):
     rmse: Finite | None = None
     reason: str = ""
     estop: EStop | None = None  # latched: every robot stopped until an operator re-arms
+    alerts: list[Alert] = []  # the latest, newest last (swarm/supervisor/alerts.py)
 
 
 # --- World ground truth (never read by agents) -------------------------------------------------

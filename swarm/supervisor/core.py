@@ -24,6 +24,7 @@ from swarm.protocol.messages import (
     Trajectory,
     WorldTruth,
 )
+from swarm.supervisor.alerts import AlertBook
 from swarm.supervisor.corrections import GoalCorrector, OverheadClosure, ReferenceGovernor
 from swarm.supervisor.judge import Judge, Metrics
 from swarm.supervisor.setup import SupervisorSetup
@@ -72,6 +73,7 @@ class SupervisorCore:
         self.refused = 0  # operator requests refused while the E-STOP was latched
         self.last_truth: WorldTruth | None = None
         self.trace: list[dict[str, Any]] | None = [] if trace else None
+        self.alerts = AlertBook()  # for the operator, across the runs of this supervisor
         self._new_run("idle" if not autostart else "approach")
 
     def _new_run(self, phase: str) -> None:
@@ -219,6 +221,9 @@ class SupervisorCore:
         if self.trace is not None and not self.done.is_set():
             self._record(truth, used)
         self.judge.measure(truth, used)
+        self.alerts.observe(truth.stamp, used, truth.tracker is not None)
+        for alert in self.alerts.take_new():
+            log.warning("alert at t=%.1f s: %s (%s)", alert.stamp, alert.text, alert.kind)
         if self.phase in ("idle", "success", "failure", "aborted"):
             return
         if self.t_start is None:
@@ -323,6 +328,7 @@ class SupervisorCore:
             "goal_corrections": self.corrections,
             "supervisor_pose_source": POSE_SOURCE,
             "ticks_without_tracker_view": self.no_view,
+            "alerts": dict(sorted(self.alerts.counts.items())),
             **self._estop_report(),
         }
 

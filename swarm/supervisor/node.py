@@ -205,6 +205,7 @@ class Supervisor:
             rmse=math.sqrt(sq / n) if n else None,
             reason=self.core.reason,
             estop=self.core.estop,
+            alerts=list(self.core.alerts.latest),
         )
 
     def results(self) -> dict[str, Any]:

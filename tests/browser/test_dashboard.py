@@ -137,6 +137,11 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
             "robots moving again",
         )
         (ARTIFACTS / "dashboard-after-rearm.png").write_bytes(page.screenshot())
+
+        # A robot's process dies: the page lists the alert, with its time.
+        run.kill_agent("r3")
+        page.get_by_text("r3 left the bus").wait_for(timeout=10_000)
+        (ARTIFACTS / "dashboard-alerts.png").write_bytes(page.screenshot())
     finally:
         run.close()
 
