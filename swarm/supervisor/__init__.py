@@ -7,4 +7,5 @@ the overhead tracker, and beside it the judge, which alone reads the simulator's
 - `node`: `Supervisor`, the core on the bus.
 - `setup`: what a scenario gives the supervisor.
 - `report`: run reports and traces.
+- `alerts`: the operator's alerts, from what the supervisor hears (pure).
 """
