@@ -171,6 +171,16 @@ class Dashboard:
         )
         log.info("sent %s%s", flag or "", f" trajectory={trajectory.kind}" if trajectory else "")
 
+    def send_fault(self, action: Literal["pause", "resume", "kill"]) -> None:
+        """A fault on purpose on the picked robot, which its launcher carries out."""
+        robot = self.robot_pick.value
+        if robot and robot != "-":
+            self._seq += 1
+            command = LauncherCommand(seq=self._seq, action=action, robot=robot)
+            self.session.put(
+                self.keys.launcher_control, encode(command), **bus.qos("launcher_control")
+            )
+
     def send_launcher(
         self, action: Literal["add", "remove", "object"], object_name: str | None = None
     ) -> None:
@@ -258,6 +268,10 @@ class Dashboard:
             self.show_links = g.add_checkbox("Show i+/i- links", initial_value=True)
             self.robot_pick = g.add_dropdown("Details of", ("-",), initial_value="-")
             self.robot_details = g.add_markdown("")
+            # Faults on purpose, for demonstrations: the picked robot's launcher carries them out.
+            g.add_button("Pause its agent").on_click(lambda _: self.send_fault("pause"))
+            g.add_button("Resume it").on_click(lambda _: self.send_fault("resume"))
+            g.add_button("Kill its agent").on_click(lambda _: self.send_fault("kill"))
         with g.add_folder("Replay") as self.replay_folder:
             self.replay_md = g.add_markdown("")
             self.replay_time = g.add_slider(

@@ -353,12 +353,14 @@ class WorldInfo(Message, frozen=True):
 
 
 class LauncherCommand(Message, frozen=True):
-    """Operator requests to the launcher: start one more robot process, stop one, or (before the
-    start) put another object on the floor."""
+    """Operator requests to the launcher: start one more robot process, stop one, (before the
+    start) put another object on the floor, or a fault on purpose on one robot's agent process:
+    pause it (SIGSTOP: a hung computer), resume it, kill it (SIGKILL: a dead battery)."""
 
     seq: Count
-    action: Literal["add", "remove", "object"]
+    action: Literal["add", "remove", "object", "pause", "resume", "kill"]
     object: str | None = None  # with action "object": a name of shapes.NAMED or an object file
+    robot: RobotKey | None = None  # with pause, resume, kill: the robot whose agent it is
 
 
 class WorldCommand(Message, frozen=True):

@@ -240,7 +240,11 @@ class Launch:
         self.agent_keys[key] = name
 
     def _handle(self, msg: LauncherCommand) -> None:
-        """An operator's request (the dashboard's add / remove / object buttons)."""
+        """An operator's request (the dashboard's add / remove / object buttons, and its faults
+        on purpose, which the launcher that runs the robot's agent carries out)."""
+        if msg.action in ("pause", "resume", "kill"):
+            self._operator_fault(msg.action, msg.robot)
+            return
         if "world" not in self.roles:
             return  # operator requests are for the launcher that runs the world
         running = [a for a in self.agents if self.group.procs[a].poll() is None]
@@ -255,6 +259,31 @@ class Launch:
         elif running:
             self.group.stop([running[-1]])
             print(f"stopped {running[-1]}", flush=True)
+
+    def _operator_fault(self, action: str, robot: str | None) -> None:
+        """Pause (SIGSTOP), resume (SIGCONT) or kill (SIGKILL) one of this host's agents by
+        PID, listed with the scenario's faults in the report and `faults.json`."""
+        name = self.agent_keys.get(robot or "")
+        if name is None:
+            return  # another host's robot, or none: its launcher carries it out
+        proc = self.group.procs[name]
+        if proc.poll() is not None:
+            log.warning("%s refused: %s has exited", action, name)
+            return
+        if action == "kill":
+            proc.kill()
+        elif action == "pause" and name not in self.frozen:
+            os.kill(proc.pid, signal.SIGSTOP)
+            self.frozen.append(name)
+        elif action == "resume" and name in self.frozen:
+            os.kill(proc.pid, signal.SIGCONT)
+            self.frozen.remove(name)
+        else:
+            return
+        t = self.status.latest.stamp if self.status.latest is not None else None
+        self.faults.applied.append({"kind": action, "key": robot, "t": t, "by": "operator"})
+        (self.folder / "faults.json").write_text(json.dumps(self.faults.applied, indent=2))
+        print(f"operator: {action} {robot} (pid {proc.pid})", flush=True)
 
     def _change_object(self, name: str | None) -> None:
         phase = self.status.phase or "idle"

@@ -29,6 +29,7 @@ class AlertBook:
         self._low: set[str] = set()
         self._silent: set[str] = set()
         self._seen: set[str] = set()
+        self._gone: set[str] = set()
         self._regressions: dict[str, int] = {}
         self._no_view_since: float | None = None
         self._lost = False
@@ -54,7 +55,11 @@ class AlertBook:
             self._raise(now, "robot_gone", robot, f"{robot} left the bus")
             self._seen.discard(robot)
             self._silent.discard(robot)
+            self._gone.add(robot)
         for robot, s in sorted(states.items()):
+            if robot in self._gone and now - s.stamp < SILENT_S:
+                self._gone.discard(robot)
+                self._raise(now, "robot_back", robot, f"{robot} is back on the bus")
             self._seen.add(robot)
             self._robot(now, robot, s)
         if tracker_view:

@@ -1,6 +1,7 @@
 """`swarm up` as an operator uses it: robots added and removed, the object swapped before the
 start, and everything stopped by PID when the task ends."""
 
+import json
 import signal
 import subprocess
 import sys
@@ -170,3 +171,54 @@ def test_each_process_gets_its_own_credential(tmp_path):
     path.write_text('[security]\nrobots = "x.toml"\n')
     with pytest.raises(ValueError, match="robots"):
         load_host_config(path)
+
+
+def test_an_operator_pauses_resumes_and_kills_a_robot_and_the_alerts_say_so(tmp_path):
+    """Faults on purpose, as the dashboard's buttons ask them: the launcher that runs the robot's
+    agent stops, continues and kills it by PID; the supervisor's status carries the alerts and
+    faults.json lists what the operator did."""
+    from swarm.protocol.messages import TaskStatus
+
+    port = free_port()
+    run = "faults" + str(port)
+    argv = [sys.executable, "-m", "swarm", "up", "--robots", "5", "--clock", "realtime"]
+    argv += ["--no-dashboard", "--no-record", "--run", run, "--port", str(port)]
+    argv += ["--runs-dir", str(tmp_path), "--duration", "120"]
+    up = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    keys = bus.Keys(run)
+    session = None
+    alerts: list[tuple[str, str | None]] = []
+
+    def on_status(sample: zenoh.Sample) -> None:
+        status = msgspec.msgpack.decode(bus.payload_of(sample), type=TaskStatus)
+        for alert in status.alerts:
+            if (alert.kind, alert.robot) not in alerts:
+                alerts.append((alert.kind, alert.robot))
+
+    try:
+        time.sleep(1.0)
+        session = zenoh.open(zenoh_config.client_config(f"tcp/127.0.0.1:{port}"))
+        session.declare_subscriber(keys.status, on_status)
+        wait_until(lambda: len(alive_robots(session, keys)) == 5, 20, "five robots")
+        time.sleep(2.0)
+        for seq, action in enumerate(("pause", "resume"), start=1):
+            command = LauncherCommand(seq=seq, action=action, robot="r001")
+            session.put(keys.launcher_control, encode(command))
+            want = ("robot_silent" if action == "pause" else "robot_back", "r001")
+            wait_until(lambda want=want: want in alerts, 20, f"the alert {want}")
+        kill = LauncherCommand(seq=3, action="kill", robot="r002")
+        session.put(keys.launcher_control, encode(kill))
+        wait_until(lambda: ("robot_gone", "r002") in alerts, 20, "r002 gone")
+        session.put(keys.supervisor_control, encode(SupervisorControl(seq=1, flag="abort")))
+        out, _ = up.communicate(timeout=40)
+        assert "operator: pause r001" in out and "operator: kill r002" in out
+    finally:
+        if session is not None:
+            bus.close_quietly(session)
+        if up.poll() is None:
+            up.send_signal(signal.SIGINT)
+            up.wait(20)
+    (faults,) = tmp_path.glob("*/faults.json")
+    done = [(f["kind"], f["key"]) for f in json.loads(faults.read_text()) if f["by"] == "operator"]
+    assert done == [("pause", "r001"), ("resume", "r001"), ("kill", "r002")]
+    assert processes_of(run) == []

@@ -42,3 +42,11 @@ def test_a_regression_the_tracker_and_a_bad_link_are_told():
     link = {"state sent": 100, "state lost": 30, "state late": 5}
     book.observe(6.0, {"r0": _state(6.0, regressions={"quorum": 1}, link=link)}, True)
     assert _kinds(book) == [("link_bad", "r0"), ("tracker_back", None)]
+
+
+def test_a_robot_whose_token_went_and_came_back_is_told_back():
+    book = AlertBook()
+    book.observe(1.0, {"r0": _state(1.0)}, True)
+    book.observe(1.5, {}, True)
+    book.observe(3.0, {"r0": _state(3.0)}, True)
+    assert _kinds(book) == [("robot_gone", "r0"), ("robot_back", "r0")]
