@@ -49,6 +49,8 @@ DISTRIBUTIONS = {
 HUMBLE_TYPE_HASH = "TypeHashNotSupported"
 
 Style = Literal["rmw_zenoh", "bridge"]
+AttachmentLayout = Literal["positional", "labelled"]
+ATTACHMENT_POSITIONAL_SIZE = 8 + 8 + 1 + GID_SIZE  # two int64, the GID's length byte, the GID
 
 
 @dataclass(frozen=True)
@@ -76,10 +78,17 @@ class Ros2Layout:
     style: Style = "rmw_zenoh"
     domain_id: int = 0
     distribution: str = "jazzy"
+    # The per-sample attachment rmw_zenoh reads (`Attachment`): "positional" since its
+    # 2025-04 change (Jazzy 0.2.4 on, Kilted, Rolling), "labelled" before it (Jazzy 0.2.0-0.2.3).
+    attachment: AttachmentLayout = "positional"
 
     def __post_init__(self) -> None:
         if self.style not in ("rmw_zenoh", "bridge"):
             raise ValueError(f"ROS 2 layout style must be rmw_zenoh or bridge, got {self.style!r}")
+        if self.attachment not in ("positional", "labelled"):
+            raise ValueError(
+                f"ROS 2 attachment must be positional or labelled, got {self.attachment!r}"
+            )
         if not 0 <= self.domain_id <= 232:
             raise ValueError(f"ROS domain id must be in [0, 232], got {self.domain_id}")
         if self.distribution not in DISTRIBUTIONS:
@@ -160,31 +169,48 @@ def message(msgtype: str, distribution: str = "jazzy", **fields: Any) -> Any:
 
 @dataclass(frozen=True)
 class Attachment:
-    """rmw_zenoh ≥ 0.6's attachment: int64 sequence number (from 1), int64 source time stamp (ns
-    since the UNIX epoch), the publisher's 16-byte GID; zenoh-ext serialized (33 bytes)."""
+    """rmw_zenoh's per-sample attachment: int64 sequence number (from 1), int64 source time
+    stamp (ns since the UNIX epoch), the publisher's 16-byte GID, zenoh-ext serialized. Two
+    layouts since rmw_zenoh moved to Zenoh 1.0: "labelled", each field after its name as a
+    string ("sequence_number", "source_timestamp", "source_gid"; Jazzy up to 0.2.3), and
+    "positional", the three fields alone (33 bytes; rmw_zenoh's change of 2025-04, in Jazzy
+    0.2.4 on, Kilted and Rolling). Before Zenoh 1.0 (rmw_zenoh of 2024) it was a bytes map with
+    the numbers as decimal strings, on a Zenoh that 1.x cannot talk to: such a robot needs a
+    bridge (docs/DEPLOYMENT.md)."""
 
     sequence_number: int
     source_timestamp: int
     source_gid: bytes
 
-    def encode(self) -> bytes:
+    def encode(self, layout: AttachmentLayout = "positional") -> bytes:
         if len(self.source_gid) != GID_SIZE:
             raise ValueError(f"source GID must be {GID_SIZE} bytes, got {len(self.source_gid)}")
-        return zenoh.ext.z_serialize(
-            (
-                zenoh.ext.Int64(self.sequence_number),
-                zenoh.ext.Int64(self.source_timestamp),
-                self.source_gid,
-            )
-        ).to_bytes()
+        seq, stamp = zenoh.ext.Int64(self.sequence_number), zenoh.ext.Int64(self.source_timestamp)
+        if layout == "labelled":
+            fields: tuple[Any, ...] = (
+                *("sequence_number", seq), *("source_timestamp", stamp),
+                *("source_gid", self.source_gid),
+            )  # fmt: skip
+        else:
+            fields = (seq, stamp, self.source_gid)
+        return bytes(zenoh.ext.z_serialize(fields).to_bytes())
 
     @classmethod
     def decode(cls, data: bytes) -> Attachment:
-        """Raises ValueError on anything but a well-formed attachment."""
+        """Either layout (what each distribution sends); raises ValueError on anything else."""
         try:
-            seq, stamp, gid = zenoh.ext.z_deserialize(
-                tuple[zenoh.ext.Int64, zenoh.ext.Int64, bytes], zenoh.ZBytes(data)
-            )
+            if len(data) == ATTACHMENT_POSITIONAL_SIZE:
+                seq, stamp, gid = zenoh.ext.z_deserialize(
+                    tuple[zenoh.ext.Int64, zenoh.ext.Int64, bytes], zenoh.ZBytes(data)
+                )
+            else:
+                names = zenoh.ext.z_deserialize(
+                    tuple[str, zenoh.ext.Int64, str, zenoh.ext.Int64, str, bytes],
+                    zenoh.ZBytes(data),
+                )
+                if names[0::2] != ("sequence_number", "source_timestamp", "source_gid"):
+                    raise ValueError(f"unknown attachment labels {names[0::2]}")
+                seq, stamp, gid = names[1::2]
         except Exception as exc:
             raise ValueError(f"malformed rmw_zenoh attachment ({len(data)} bytes): {exc}") from exc
         if len(gid) != GID_SIZE:
@@ -252,7 +278,9 @@ class Publisher:
         if self.node.layout.style == "bridge":
             self._pub.put(payload)
             return
-        attachment = Attachment(next(self._seq), time.time_ns(), self.gid).encode()
+        attachment = Attachment(next(self._seq), time.time_ns(), self.gid).encode(
+            self.node.layout.attachment
+        )
         self._pub.put(payload, attachment=attachment)
 
     def close(self) -> None:

@@ -190,3 +190,35 @@ def test_scarab_config_from_toml(tmp_path):
         ScarabConfig.load(path)
     with pytest.raises(ValueError, match="watchdog"):
         ScarabConfig(watchdog=0.0)
+
+
+def test_the_labelled_attachment_of_jazzy_up_to_0_2_3_is_written_and_both_are_read():
+    """rmw_zenoh's attachment before its 2025-04 change: zenoh-ext strings naming each field
+    (sequence_number, source_timestamp, source_gid) before it; the GID a length-prefixed buffer.
+    Written by hand here from zenoh-ext's format (LEB128 lengths, little-endian int64)."""
+    gid = bytes(range(16))
+
+    def text(s: str) -> bytes:
+        return bytes([len(s)]) + s.encode()
+
+    by_hand = (
+        text("sequence_number") + struct.pack("<q", 5)
+        + text("source_timestamp") + struct.pack("<q", 1_700_000_000_123_456_789)
+        + text("source_gid") + bytes([16]) + gid
+    )  # fmt: skip
+    sample = Attachment(5, 1_700_000_000_123_456_789, gid)
+    assert sample.encode("labelled") == by_hand
+    assert Attachment.decode(by_hand) == Attachment.decode(sample.encode()) == sample
+    forged = by_hand.replace(b"source_gid", b"source_gix")
+    with pytest.raises(ValueError, match="labels"):
+        Attachment.decode(forged)
+
+
+def test_a_robot_config_chooses_its_distributions_attachment(tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text('[ros2]\ndistribution = "jazzy"\nattachment = "labelled"\n')
+    assert ScarabConfig.load(path).ros2.attachment == "labelled"
+    assert ScarabConfig().ros2.attachment == "positional"
+    path.write_text('[ros2]\nattachment = "map"\n')
+    with pytest.raises(ValueError, match="attachment must be positional or labelled"):
+        ScarabConfig.load(path)
