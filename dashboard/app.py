@@ -269,9 +269,10 @@ class Dashboard:
             self.robot_pick = g.add_dropdown("Details of", ("-",), initial_value="-")
             self.robot_details = g.add_markdown("")
             # Faults on purpose, for demonstrations: the picked robot's launcher carries them out.
-            g.add_button("Pause its agent").on_click(lambda _: self.send_fault("pause"))
-            g.add_button("Resume it").on_click(lambda _: self.send_fault("resume"))
-            g.add_button("Kill its agent").on_click(lambda _: self.send_fault("kill"))
+            with g.add_folder("Faults on purpose", expand_by_default=False):
+                g.add_button("Pause its agent").on_click(lambda _: self.send_fault("pause"))
+                g.add_button("Resume it").on_click(lambda _: self.send_fault("resume"))
+                g.add_button("Kill its agent").on_click(lambda _: self.send_fault("kill"))
         with g.add_folder("Replay") as self.replay_folder:
             self.replay_md = g.add_markdown("")
             self.replay_time = g.add_slider(

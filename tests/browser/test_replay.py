@@ -66,6 +66,7 @@ def test_a_scrubbed_replay_moves_the_robots(procs, router, run_id, tmp_path, bro
         page.get_by_text("playing at").wait_for(timeout=30_000)
         label = page.locator("label", has_text="Time (s)")
         slider = page.locator(f"[id='{label.get_attribute('for')}']")
+        slider.scroll_into_view_if_needed()  # the panel scrolls: its box where it is shown
         box = slider.bounding_box()
         assert box is not None
         shots = {}
