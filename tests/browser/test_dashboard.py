@@ -141,6 +141,7 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
         # A robot's process dies: the page lists the alert, with its time.
         run.kill_agent("r3")
         page.get_by_text("r3 left the bus").wait_for(timeout=10_000)
+        page.get_by_text("r3 left the bus").scroll_into_view_if_needed()
         (ARTIFACTS / "dashboard-alerts.png").write_bytes(page.screenshot())
     finally:
         run.close()
