@@ -52,10 +52,12 @@ SCENARIOS: dict[str, tuple[dict, str]] = {
 
 def run_digest(scenario: dict) -> str:
     """sha256 (16 hex digits) of the run's trace and its report without the wall time (and
-    without the link model's counts, which a run with the link off does not have)."""
+    without the link model's counts, which a run with the link off does not have, and the
+    operator's alert counts, which describe the run for a person and steer nothing)."""
     results, trace = run_inprocess(Scenario(**scenario), trace=True, scans=False)
     results.pop("wall_time", None)
     results.pop("link", None)
+    results.pop("alerts", None)
     blob = json.dumps([trace, results], sort_keys=True, default=str).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
 
@@ -99,6 +101,7 @@ def test_recording_an_in_process_run_leaves_its_trajectory_as_it_was(tmp_path):
     finally:
         writer.close()
     results.pop("wall_time", None)
+    results.pop("alerts", None)  # as `run_digest` leaves them out
     blob = json.dumps([trace, results], sort_keys=True, default=str).encode()
     assert hashlib.sha256(blob).hexdigest()[:16] == digest
     with Reader(tmp_path / "bag") as reader:
