@@ -230,9 +230,7 @@ class AgentCore:
         """Fresh neighbours' last states, in range, sorted by position (order-independent sums);
         with `neighbour_extrapolate`, each advanced by its velocity over its age."""
         p = self.params
-        max_age = (
-            p.neighbour_max_age if p.neighbour_max_age is not None else STALE_PERIODS * frame.dt
-        )
+        max_age = self._max_age(frame)
         oldest = frame.stamp - max_age - 1e-9
         qx, qy = q.tolist()
         rows: list[tuple[Any, ...]] = []
