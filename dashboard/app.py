@@ -238,6 +238,13 @@ class Dashboard:
             self.estop_button.on_click(
                 lambda event: self.send_control("abort", operator=_operator(event))
             )
+            # One key, anywhere on the page, does what the button does.
+            estop_key = self.server.gui.add_command(
+                "E-STOP", description="stop every robot (latches)", hotkey="escape"
+            )
+            estop_key.on_trigger(
+                lambda event: self.send_control("abort", operator=_operator(event))
+            )
             self.rearm_button.on_click(
                 lambda event: self.send_control("rearm", operator=_operator(event))
             )
@@ -475,7 +482,7 @@ class Dashboard:
             self.server.stop()
 
 
-def _operator(event: viser.GuiEvent) -> str:
+def _operator(event: viser.GuiEvent | viser.CommandEvent) -> str:
     """Who pressed a control: the page's viser client."""
     return "dashboard" if event.client is None else f"dashboard client {event.client.client_id}"
 

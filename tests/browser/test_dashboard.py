@@ -138,6 +138,11 @@ def test_dashboard_supervises_a_live_swarm(procs, router, run_id, tmp_path, brow
         )
         (ARTIFACTS / "dashboard-after-rearm.png").write_bytes(page.screenshot())
 
+        # The E-STOP's key: Escape, anywhere on the page, latches it as the button does.
+        page.keyboard.press("Escape")
+        run.wait_for(lambda: run.tasks[-1].flag == "abort", 10, "abort broadcast by the key")
+        page.get_by_text("E-STOP LATCHED").wait_for(timeout=10_000)
+
         # A robot's process dies: the page lists the alert, with its time.
         run.kill_agent("r3")
         page.get_by_text("r3 left the bus").wait_for(timeout=10_000)
