@@ -7,6 +7,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
+import msgspec
+import msgspec.inspect
+
 from swarm.protocol import zenoh_config
 
 if TYPE_CHECKING:
@@ -100,3 +103,41 @@ def scarab_config(path: str | None) -> ScarabConfig:
     from swarm.protocol.scarab_ros2 import ScarabConfig
 
     return ScarabConfig.load(path) if path else ScarabConfig()
+
+
+def option_flags(
+    p: argparse.ArgumentParser,
+    kind: type[msgspec.Struct],
+    names: list[str],
+    *,
+    over: bool = False,
+    renamed: dict[str, tuple[str, str]] | None = None,
+) -> None:
+    """Flags for the fields `names` of a role's options, from the Struct itself (each field's
+    type, default and `Meta(description=...)`): the role's own command takes its defaults;
+    `over` (`swarm up`) leaves every flag unset unless given, so a host file's table keeps its
+    value. `renamed`: field → (flag, dest) where the field's own name would be ambiguous."""
+    fields = {f.name: f for f in msgspec.inspect.type_info(kind).fields}  # type: ignore[attr-defined]
+    for name in names:
+        field = fields[name]
+        kind_info, help_text = field.type, None
+        if isinstance(kind_info, msgspec.inspect.Metadata):
+            help_text = (kind_info.extra_json_schema or {}).get("description")
+            kind_info = kind_info.type
+        if isinstance(kind_info, msgspec.inspect.UnionType):  # X | None
+            kind_info = next(
+                t for t in kind_info.types if not isinstance(t, msgspec.inspect.NoneType)
+            )
+        flag, dest = (renamed or {}).get(name, ("--" + name.replace("_", "-"), name))
+        default = None if over else field.default
+        if isinstance(kind_info, msgspec.inspect.BoolType):
+            p.add_argument(flag, dest=dest, action="store_true", help=help_text)
+            continue
+        extra: dict[str, Any] = {}
+        if isinstance(kind_info, msgspec.inspect.LiteralType):
+            extra["choices"] = list(kind_info.values)
+        elif isinstance(kind_info, msgspec.inspect.FloatType):
+            extra["type"] = float
+        elif isinstance(kind_info, msgspec.inspect.IntType):
+            extra["type"] = int
+        p.add_argument(flag, dest=dest, default=default, help=help_text, **extra)

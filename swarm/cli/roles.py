@@ -9,7 +9,7 @@ import uuid
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from swarm.cli.options import common_options, role_spec, scarab_config, spec_option
+from swarm.cli.options import common_options, option_flags, role_spec, scarab_config, spec_option
 from swarm.log import configure
 from swarm.protocol import bus, zenoh_config
 
@@ -255,6 +255,8 @@ def _relay(args: argparse.Namespace) -> int:
 
 def add_role_commands(sub: argparse._SubParsersAction) -> None:
     """One process per role: params, router, world, tracker, agent, supervisor, dashboard."""
+    from swarm.run.role_spec import AgentOptions, SupervisorOptions
+
     p = sub.add_parser("params", help="print the controller's default parameters as JSON")
     p.set_defaults(handler=_params)
 
@@ -329,21 +331,13 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("agent", help="run one robot's agent")
     common_options(p)
-    p.add_argument("--hal", choices=["simulated", "scarab"], default="simulated")
-    p.add_argument(
-        "--hal-config",
-        help="scarab: the robot's ROS 2 config (TOML: namespace, [ros2], [topics], [limits])",
-    )
-    p.add_argument("--key", help="bus key (default: random)")
+    option_flags(p, AgentOptions, ["hal", "hal_config", "key"])
     spec_option(p)
     p.set_defaults(handler=_agent)
 
     p = sub.add_parser("supervisor", help="run the supervisor")
     common_options(p)
-    p.add_argument("--report", help="write the run report (JSON) here at the end")
-    p.add_argument("--trace", help="write the per-tick trace (JSON) here at the end")
-    p.add_argument("--wait-start", action="store_true", help="start idle; wait for a start flag")
-    p.add_argument("--exit-when-done", action="store_true")
+    option_flags(p, SupervisorOptions, ["report", "trace", "wait_start", "exit_when_done"])
     spec_option(p)
     p.set_defaults(handler=_supervisor)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from swarm.cli.options import common_options, scenario_from
+from swarm.cli.options import common_options, option_flags, scenario_from
 from swarm.log import configure
 
 
@@ -24,10 +24,10 @@ def _up(args: argparse.Namespace) -> int:
 
 def add_up_command(sub: argparse._SubParsersAction) -> None:
     """`swarm up`: every role of a host, stopped by PID."""
+    from swarm.run.role_spec import AgentOptions, SupervisorOptions, WorldOptions
+
     p = sub.add_parser("up", help="launch router, world, supervisor and N agents")
     common_options(p)
-    p.add_argument("--report", help="write the run report (JSON) here")
-    p.add_argument("--trace", help="write the per-tick trace (JSON) here")
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--port", type=int, help="router port (default: a free one)")
     p.add_argument("--no-dashboard", action="store_true")
@@ -35,16 +35,6 @@ def add_up_command(sub: argparse._SubParsersAction) -> None:
         "--no-record", action="store_true", help="do not record the run (default: RUNS/RUN/bag)"
     )
     p.add_argument("--dashboard-port", type=int, help="the dashboard's port (default 8080)")
-    p.add_argument(
-        "--wait-start",
-        action="store_true",
-        help="the supervisor waits for Start (from the dashboard)",
-    )
-    p.add_argument(
-        "--exit-when-done",
-        action="store_true",
-        help="with the dashboard too, stop everything when the task ends",
-    )
     p.add_argument(
         "--host-config",
         help="this host's part of a multi-host deployment (TOML; see docs/DEPLOYMENT.md)",
@@ -57,10 +47,10 @@ def add_up_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--listen", action="append", help="this host's router endpoint (repeatable)")
     p.add_argument("--peer", dest="peers", action="append", help="another host's router")
     p.add_argument("--robot-keys", help="comma-separated keys of this host's robots")
-    # A role table's flags (swarm/run/host_plan.py, HostSettings): each dest its field's name.
-    p.add_argument("--hal", choices=["simulated", "scarab"], help="agents' HAL (scarab: ROS 2)")
-    p.add_argument("--hal-config", help="scarab: the robots' ROS 2 configuration (TOML)")
-    p.add_argument(
-        "--ros2-config", dest="world_ros2", help="the world's ROS 2 face configuration (TOML)"
-    )
+    # The role tables' flags (swarm/run/host_plan.py, HostSettings), over a host file's.
+    option_flags(p, AgentOptions, ["hal", "hal_config"], over=True)
+    renamed = {"ros2": ("--ros2-config", "world_ros2")}  # "--ros2" would say nothing of whose
+    option_flags(p, WorldOptions, ["ros2"], over=True, renamed=renamed)
+    supervisor = ["report", "trace", "wait_start", "exit_when_done"]
+    option_flags(p, SupervisorOptions, supervisor, over=True)
     p.set_defaults(handler=_up, connect=None)

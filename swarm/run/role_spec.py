@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Annotated, Literal, TypeVar, cast
 
 import msgspec
+from msgspec import Meta
 
 from swarm.protocol import zenoh_config
 from swarm.scenario.config import Scenario
@@ -36,7 +37,9 @@ class WorldOptions(OptionsBase, frozen=True, tag="world"):
     arena: float | None = None  # side of a walled square arena (m)
     lockstep_timeout: float = 5.0  # a robot silent this long (s) is dropped from the barrier
     supervised: bool = False  # lockstep: also wait for the supervisor's ack each tick
-    ros2: str | None = None  # serve the robots as ROS 2 topics ("": the default config)
+    ros2: Annotated[
+        str | None, Meta(description="the world's ROS 2 face: its config (TOML; '': defaults)")
+    ] = None
     no_truth: bool = False  # with ros2: no ground truth (a tracker makes it)
     departed: Literal["remove", "keep"] | None = None  # a departed robot's body
     latency_report: str | None = None  # at exit, control latency and delivery (JSON) here
@@ -49,17 +52,26 @@ class TrackerOptions(OptionsBase, frozen=True, tag="tracker"):
     smoothing: float = 0.0  # the object's position averaged over this many seconds
 
 
+# The options below carry their flags' help (`swarm.cli.options.option_flags` makes the flags of
+# the role's own command and of `swarm up` from them).
+
+
 class AgentOptions(OptionsBase, frozen=True, tag="agent"):
-    key: str | None = None  # bus key (None: a random one)
-    hal: HalKind = "simulated"
-    hal_config: str | None = None  # scarab: the robot's ROS 2 config (TOML)
+    key: Annotated[str | None, Meta(description="bus key (default: a random one)")] = None
+    hal: Annotated[HalKind, Meta(description="what drives the robot (scarab: ROS 2)")] = "simulated"
+    hal_config: Annotated[
+        str | None,
+        Meta(description="scarab: the robot's ROS 2 config (TOML: [ros2], [topics], [limits])"),
+    ] = None
 
 
 class SupervisorOptions(OptionsBase, frozen=True, tag="supervisor"):
-    report: str | None = None  # the run report (JSON), written at the end
-    trace: str | None = None  # the per-tick trace (JSON), written at the end
-    wait_start: bool = False  # start idle; wait for a start flag
-    exit_when_done: bool = False
+    report: Annotated[str | None, Meta(description="write the run report (JSON) here")] = None
+    trace: Annotated[str | None, Meta(description="write the per-tick trace (JSON) here")] = None
+    wait_start: Annotated[bool, Meta(description="start idle; wait for a start flag")] = False
+    exit_when_done: Annotated[
+        bool, Meta(description="stop when the task ends (with a dashboard too)")
+    ] = False
 
 
 class DashboardOptions(OptionsBase, frozen=True, tag="dashboard"):
@@ -71,7 +83,7 @@ class RecordOptions(OptionsBase, frozen=True, tag="record"):
     out: str  # the bag's folder (must not exist)
     # The recorder's niceness (0 to 19): control comes first, and a recorder behind only grows
     # its queue, which it drains when the run stops.
-    nice: Annotated[int, msgspec.Meta(ge=0, le=19)] = 10
+    nice: Annotated[int, Meta(ge=0, le=19)] = 10
 
 
 RoleOptions = (
