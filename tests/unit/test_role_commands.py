@@ -234,3 +234,16 @@ def test_an_agent_table_naming_a_key_is_refused(tmp_path):
     path.write_text('[agent]\nkey = "r01"\n')
     with pytest.raises(ValueError, match=r"\[agent\] key"):
         load_host_config(path)
+
+
+def test_a_roles_flags_and_swarm_ups_come_from_its_options_struct():
+    agent = _parse(["agent"])
+    assert (agent.hal, agent.hal_config, agent.key) == ("simulated", None, None)
+    up = _parse(["up"])
+    assert (up.hal, up.hal_config, up.report, up.wait_start, up.world_ros2) == (
+        None, None, None, False, None,
+    )  # fmt: skip
+    given = _parse(["up", "--hal", "scarab", "--ros2-config", "/etc/w.toml", "--wait-start"])
+    assert (given.hal, given.world_ros2, given.wait_start) == ("scarab", "/etc/w.toml", True)
+    with pytest.raises(SystemExit):
+        _parse(["agent", "--hal", "lego"])  # the Literal's values are the choices
