@@ -94,16 +94,21 @@ def test_operator_adds_removes_robots_and_swaps_the_object(tmp_path):
         assert "object is now tee" in out
         assert '"phase": "aborted"' in out
     finally:
-        if session is not None:
-            bus.close_quietly(session)
-        if up.poll() is None:
-            up.send_signal(signal.SIGINT)
-            up.wait(20)
+        _stop(up, session)
     # Nothing left behind: no process on this machine still carries the run's id.
     assert processes_of(run) == []
     assert processes_of(f"tcp/127.0.0.1:{port}") == []  # the router and every client
     logs = {p.stem for p in tmp_path.glob("*/*.log")}
     assert logs >= {"router", "world", "supervisor", "agent-000", "agent-002"}
+
+
+def _stop(up: subprocess.Popen, session: zenoh.Session | None) -> None:
+    """The test's session closed, and `swarm up` stopped as Ctrl-C stops it (by its PID)."""
+    if session is not None:
+        bus.close_quietly(session)
+    if up.poll() is None:
+        up.send_signal(signal.SIGINT)
+        up.wait(20)
 
 
 def processes_of(run: str) -> list[int]:
@@ -213,11 +218,7 @@ def test_an_operator_pauses_resumes_and_kills_a_robot_and_the_alerts_say_so(tmp_
         out, _ = up.communicate(timeout=40)
         assert "operator: pause r001" in out and "operator: kill r002" in out
     finally:
-        if session is not None:
-            bus.close_quietly(session)
-        if up.poll() is None:
-            up.send_signal(signal.SIGINT)
-            up.wait(20)
+        _stop(up, session)
     (faults,) = tmp_path.glob("*/faults.json")
     done = [(f["kind"], f["key"]) for f in json.loads(faults.read_text()) if f["by"] == "operator"]
     assert done == [("pause", "r001"), ("resume", "r001"), ("kill", "r002")]
