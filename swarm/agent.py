@@ -302,7 +302,8 @@ class Agent:
                     self._await_lockstep_inputs(frame)
                 task, cage = self.core.task_for(frame.task_seq if lockstep else 0)
                 latency = 0.0
-                if not lockstep and self.hal.received_at is not None:
+                if self._measures_latency(lockstep):
+                    assert self.hal.received_at is not None
                     self.latency.frame(frame.stamp, self.hal.received_at)
                     latency = self.latency.estimate()
                 state, command = self.core.step(frame, task, cage, latency)
@@ -319,9 +320,13 @@ class Agent:
             pub = self._publisher(lockstep)
             pub.put(encode(state), source_info=bus.named(pub, state.seq))
         self._through("command", self.key, "world", lambda: self._command(command))
-        if not lockstep:
+        if self._measures_latency(lockstep):
             self.latency.command(frame.stamp, time.monotonic())
         self.cost.add(t1 - t0, time.thread_time() - t1)
+
+    def _measures_latency(self, lockstep: bool) -> bool:
+        """Realtime, with a guard that reads it, and a HAL that says when frames arrived."""
+        return not lockstep and self.params.moves_guard and self.hal.received_at is not None
 
     def _command(self, command: tuple[float, float] | None) -> None:
         """To the motors (a delayed command comes from the delay line's thread)."""
