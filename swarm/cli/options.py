@@ -129,7 +129,7 @@ def option_flags(
                 t for t in kind_info.types if not isinstance(t, msgspec.inspect.NoneType)
             )
         flag, dest = (renamed or {}).get(name, ("--" + name.replace("_", "-"), name))
-        default = None if over else field.default
+        default = None if over or field.default is msgspec.NODEFAULT else field.default
         if isinstance(kind_info, msgspec.inspect.BoolType):
             p.add_argument(flag, dest=dest, action="store_true", help=help_text)
             continue

@@ -6,7 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
-from swarm.cli.options import common_options, role_spec, spec_option
+from swarm.cli.options import common_options, option_flags, role_spec, spec_option
 from swarm.log import configure
 from swarm.protocol import bus, zenoh_config
 
@@ -35,12 +35,11 @@ def _replay(args: argparse.Namespace) -> int:
 
 def add_recording_commands(sub: argparse._SubParsersAction) -> None:
     """Recording a live run and playing a bag back (docs/RECORDING.md)."""
+    from swarm.run.role_spec import RecordOptions
+
     p = sub.add_parser("record", help="record a run into a rosbag2 bag (MCAP) as it goes")
     common_options(p, scenario=False)
-    p.add_argument("--out", help="the bag's folder (must not exist)")
-    p.add_argument(
-        "--nice", type=int, default=10, help="niceness 0-19: control comes first (default 10)"
-    )
+    option_flags(p, RecordOptions, ["out", "nice"])
     spec_option(p)
     p.set_defaults(handler=_record)
 

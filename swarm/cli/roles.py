@@ -255,7 +255,12 @@ def _relay(args: argparse.Namespace) -> int:
 
 def add_role_commands(sub: argparse._SubParsersAction) -> None:
     """One process per role: params, router, world, tracker, agent, supervisor, dashboard."""
-    from swarm.run.role_spec import AgentOptions, SupervisorOptions
+    from swarm.run.role_spec import (
+        AgentOptions,
+        DashboardOptions,
+        SupervisorOptions,
+        TrackerOptions,
+    )
 
     p = sub.add_parser("params", help="print the controller's default parameters as JSON")
     p.set_defaults(handler=_params)
@@ -318,14 +323,7 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
         "tracker", help="real robots: the run's truth from motion capture (ROS 2), for judging"
     )
     common_options(p)
-    p.add_argument("--ros2", metavar="CONFIG", help="ROS 2 config (TOML): layout and topics")
-    p.add_argument("--rate", type=float, default=20.0, help="truth messages per second")
-    p.add_argument(
-        "--smoothing",
-        type=float,
-        default=0.0,
-        help="report the object's position averaged over this many seconds (noisy trackers)",
-    )
+    option_flags(p, TrackerOptions, ["ros2", "rate", "smoothing"])
     spec_option(p)
     p.set_defaults(handler=_tracker)
 
@@ -364,7 +362,6 @@ def add_role_commands(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("dashboard", help="run the web dashboard for a run")
     common_options(p, scenario=False)
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8080)
+    option_flags(p, DashboardOptions, ["host", "port"])
     spec_option(p)
     p.set_defaults(handler=_dashboard)

@@ -47,9 +47,12 @@ class WorldOptions(OptionsBase, frozen=True, tag="world"):
 
 
 class TrackerOptions(OptionsBase, frozen=True, tag="tracker"):
-    ros2: str | None = None  # ROS 2 config (TOML): layout and topics
-    rate: float = 20.0  # truth messages per second
-    smoothing: float = 0.0  # the object's position averaged over this many seconds
+    ros2: Annotated[str | None, Meta(description="ROS 2 config (TOML): layout and topics")] = None
+    rate: Annotated[float, Meta(description="truth messages per second")] = 20.0
+    smoothing: Annotated[
+        float,
+        Meta(description="the object's position averaged over this many seconds (noisy trackers)"),
+    ] = 0.0
 
 
 # The options below carry their flags' help (`swarm.cli.options.option_flags` makes the flags of
@@ -75,15 +78,14 @@ class SupervisorOptions(OptionsBase, frozen=True, tag="supervisor"):
 
 
 class DashboardOptions(OptionsBase, frozen=True, tag="dashboard"):
-    host: str = "127.0.0.1"
-    port: int = 8080
+    host: Annotated[str, Meta(description="the address the page is served on")] = "127.0.0.1"
+    port: Annotated[int, Meta(description="the page's port")] = 8080
 
 
 class RecordOptions(OptionsBase, frozen=True, tag="record"):
-    out: str  # the bag's folder (must not exist)
-    # The recorder's niceness (0 to 19): control comes first, and a recorder behind only grows
-    # its queue, which it drains when the run stops.
-    nice: Annotated[int, Meta(ge=0, le=19)] = 10
+    out: Annotated[str, Meta(description="the bag's folder (must not exist)")]
+    # Control comes first: a recorder behind only grows its queue, drained when the run stops.
+    nice: Annotated[int, Meta(ge=0, le=19, description="niceness 0-19 (control comes first)")] = 10
 
 
 RoleOptions = (
